@@ -1,0 +1,31 @@
+# The commands the README names. Every target sets itself up first and is quick when already set up.
+PY      := .venv/bin/python
+PIP     := .venv/bin/pip
+STAMP   := .venv/.installed
+DEB_LIBS := libusb-1.0-0 libgomp1
+
+.PHONY: setup test demo bench clean-venv
+
+setup: $(STAMP)
+
+# Re-install when the project's dependencies change; Debian's libraries that Open3D needs are
+# installed only where missing (they need root, which the CI machine has).
+$(STAMP): pyproject.toml
+	@missing=""; for p in $(DEB_LIBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then echo "installing Debian packages:$$missing"; \
+	  (apt-get install -y -q $$missing || (apt-get update -q && apt-get install -y -q $$missing)) >/dev/null; fi
+	@test -x $(PY) || python3 -m venv .venv
+	$(PIP) install -q -e '.[test]'
+	@touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest
+
+demo: setup
+	bash samples/demo.sh
+
+bench: setup
+	$(PY) -m bench.run_all
+
+clean-venv:
+	rm -rf .venv

@@ -1,0 +1,105 @@
+"""`vpr clean INPUT -o OUTPUT`: remove virtual points from one scan file, on this machine."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from model.errors import ScanInputError
+
+
+def parse_origin(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"--origin must be three numbers x,y,z, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def parse_threshold(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"--threshold must be a number in [0, 1], got {text!r}")
+    return value
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("clean", help="remove reflection-induced virtual points from a scan",
+                                   description="Remove reflection-induced virtual points from a scan. "
+                                               "Inputs: NPY (N x 3 or N x 4), PLY, XYZ/TXT.")
+    parser.add_argument("input", type=Path)
+    parser.add_argument("-o", "--output", type=Path, required=True, help="cleaned scan, in the input's format")
+    parser.add_argument("--labels-out", type=Path, help="uint8 .npy per input point, input order, 1 = virtual")
+    parser.add_argument("--scores-out", type=Path, help="float32 .npy probability of being virtual per point")
+    parser.add_argument("--threshold", type=parse_threshold, help="probability at or above which a point is "
+                                                                  "virtual (default: the model's, 0.5)")
+    parser.add_argument("--origin", type=parse_origin, default=(0.0, 0.0, 0.0),
+                        help="sensor position x,y,z in the file's frame (default 0,0,0)")
+    parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
+    parser.add_argument("--report", type=Path, help="JSON report: counts, seconds per stage, model, threshold")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    parser.set_defaults(func=run)
+
+
+class Progress:
+    """Stage messages on stderr with the time since start, so a long step is visibly alive."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.start = time.perf_counter()
+
+    def __call__(self, message: str) -> None:
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.start:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    say = Progress(args.quiet)
+    if args.output.resolve() == args.input.resolve():
+        raise ScanInputError("the output would overwrite the input scan; choose another -o path")
+
+    # Imported here so that `vpr --help` and argument errors answer without loading torch.
+    from model.checkpoint import load_bundle
+    from model.clean import clean_points, set_cpu_threads
+    from model.scan_io import read_scan, write_scan
+
+    set_cpu_threads()
+    bundle = load_bundle(args.model)
+    say(f"reading {args.input.name}")
+    t0 = time.perf_counter()
+    scan = read_scan(args.input)
+    read_seconds = time.perf_counter() - t0
+    say(f"{len(scan):,} points")
+    result = clean_points(scan.points, bundle, args.origin, args.threshold, progress=say)
+    say(f"writing {args.output.name}")
+    t1 = time.perf_counter()
+    write_scan(scan, result.labels == 0, args.output)
+    if args.labels_out:
+        np.save(args.labels_out, result.labels)
+    if args.scores_out:
+        np.save(args.scores_out, result.scores.astype(np.float32))
+    write_seconds = time.perf_counter() - t1
+    say(f"removed {result.removed:,} of {len(scan):,} points")
+    if args.report:
+        report = {
+            "input": str(args.input), "output": str(args.output), "format": scan.format,
+            "points_in": len(scan), "points_removed": result.removed,
+            "points_out": len(scan) - result.removed,
+            "points_at_origin_kept": result.dropped_zero_range,
+            "threshold": result.threshold, "origin": list(args.origin),
+            "model": {"name": bundle.name, "sha256": bundle.sha256},
+            "seconds": {"read": read_seconds, **result.seconds, "write": write_seconds,
+                        "total": time.perf_counter() - started},
+        }
+        args.report.write_text(json.dumps(report, indent=2))
+    return 0

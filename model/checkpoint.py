@@ -1,0 +1,89 @@
+"""Model files: the network, the optional refinement head and the pipeline settings they were
+trained with, in one torch file. Loading never builds a model without trained weights."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from model.config import PipelineConfig
+from model.errors import ModelNotInstalledError, ScanInputError
+from model.network import NetworkConfig, VirtualPointNet
+from model.refinement import RefinementHead
+
+FORMAT = "vpr-model/1"
+DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.pt"
+
+
+@dataclass
+class ModelBundle:
+    name: str
+    pipeline: PipelineConfig
+    network: VirtualPointNet
+    refinement: RefinementHead | None = None
+    metadata: dict = field(default_factory=dict)
+    sha256: str = ""
+
+    def eval(self) -> "ModelBundle":
+        self.network.eval()
+        if self.refinement is not None:
+            self.refinement.eval()
+        return self
+
+
+def save_bundle(bundle: ModelBundle, path: Path) -> str:
+    """Writes the bundle atomically (a crash leaves no half file) and returns its sha256."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "name": bundle.name,
+        "pipeline": bundle.pipeline.model_dump(),
+        "network_config": bundle.network.config.model_dump(),
+        "network": bundle.network.state_dict(),
+        "refinement": None if bundle.refinement is None else {
+            "in_features": bundle.refinement.in_features, "state": bundle.refinement.state_dict()},
+        "metadata": bundle.metadata,
+    }
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return file_sha256(path)
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def load_bundle(path: Path | None = None) -> ModelBundle:
+    """Loads `path`, or the installed default model; says clearly when there is none."""
+    if path is None:
+        if not DEFAULT_MODEL.exists():
+            raise ModelNotInstalledError(
+                "no model is installed: pass --model PATH to a trained model file "
+                "(train one with `vpr train`); vpr never runs with untrained weights")
+        path = DEFAULT_MODEL
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # a torch file that is not ours, or not a torch file at all
+        raise ScanInputError(f"{path} is not a readable vpr model file ({type(error).__name__})") from error
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ScanInputError(f"{path} is not a vpr model file (expected format {FORMAT})")
+    network = VirtualPointNet(NetworkConfig(**payload["network_config"]))
+    network.load_state_dict(payload["network"])
+    refinement = None
+    if payload["refinement"] is not None:
+        refinement = RefinementHead(payload["refinement"]["in_features"])
+        refinement.load_state_dict(payload["refinement"]["state"])
+    return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
+                       network=network, refinement=refinement, metadata=payload.get("metadata", {}),
+                       sha256=file_sha256(path)).eval()

@@ -1,0 +1,38 @@
+"""The pipeline's settings apart from the network: map size, layers, normals, paths, unprojection."""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field, model_validator
+
+from model.ray_paths import PathConfig
+
+
+class PipelineConfig(BaseModel):
+    height: int = Field(256, description="ERP rows (elevation)")
+    width: int = Field(512, description="ERP columns (azimuth)")
+    num_layers: int = Field(32, description="L reference distances d_i = spacing * i")
+    layer_spacing: float = Field(5.0, description="metres between reference distances")
+    projection: Literal["layerwise", "interval"] = "layerwise"
+    normals: Literal["pca", "gradient"] = "pca"
+    paths: PathConfig = PathConfig()
+    unprojection: Literal["eq5", "nearest_sampled", "refined"] = "nearest_sampled"
+    threshold: float = Field(0.5, ge=0.0, le=1.0)
+
+    @property
+    def ref_dists(self):
+        import numpy as np
+
+        return self.layer_spacing * np.arange(1, self.num_layers + 1, dtype=np.float64)
+
+    def check_grid(self, depth: int) -> None:
+        """The U-Net halves the grid `depth` times: H and W must divide by 2**depth."""
+        step = 2 ** depth
+        if self.height % step or self.width % step:
+            raise ValueError(f"ERP size {self.height} x {self.width} must be divisible by {step}")
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if self.height < 2 or self.width < 2 or self.num_layers < 1:
+            raise ValueError("height, width and num_layers must be positive")
+        return self

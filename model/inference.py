@@ -1,0 +1,43 @@
+"""Running a trained bundle on a prepared map: cell probabilities, then one score per input point."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from model.checkpoint import ModelBundle
+from model.prepare import PreparedMap, batch_csr
+from model.refinement import point_features
+from model.unprojection import (
+    scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
+
+
+@torch.inference_mode()
+def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarray, np.ndarray]:
+    """(prob (L, H, W), last-block features (L, H, W, C)) for one scan."""
+    features = torch.from_numpy(prepared.features)[None]
+    paths = [batch_csr([keys]) for keys in prepared.keys]
+    logits, cell_feats = bundle.network(features, paths, return_features=True)
+    prob = torch.sigmoid(logits[0]).numpy()
+    prob = np.where(prepared.layer_map.valid, prob, 0.0).astype(np.float32)
+    return prob, cell_feats[0].numpy()
+
+
+@torch.inference_mode()
+def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
+                 cell_feats: np.ndarray, rule: str | None = None) -> np.ndarray:
+    """The probability of being virtual for every input point, in input order (rule: the bundle's
+    unprojection unless given; "refined" needs a bundle with a refinement head)."""
+    rule = rule or bundle.pipeline.unprojection
+    layer_map = prepared.layer_map
+    if rule == "eq5":
+        return unproject_eq5(layer_map, prob)
+    if rule == "nearest_sampled":
+        return unproject_nearest_sampled(layer_map, prob)
+    if rule == "refined":
+        if bundle.refinement is None:
+            raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
+        layers = sorted_point_layers(layer_map)
+        feats = point_features(layer_map, layers, prob, cell_feats)
+        logits = bundle.refinement(torch.from_numpy(feats))
+        return scatter_to_input(layer_map, torch.sigmoid(logits).numpy())
+    raise ValueError(f"unknown unprojection rule {rule!r}")

@@ -1,0 +1,64 @@
+"""From a point cloud in the sensor frame to everything the network reads: the map, the first
+surface and its normals, the per-cell features and the path keys of every U-Net level."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from model.config import PipelineConfig
+from model.features import cell_features
+from model.normals import FirstSurface, estimate_normals, first_surface
+from model.path_attention import PathCSR
+from model.projection import LayerMap, interval_map, layerwise_nearest_map
+from model.ray_paths import PathKeys, path_keys, sample_paths
+
+
+@dataclass
+class PreparedMap:
+    layer_map: LayerMap
+    surface: FirstSurface
+    normals: np.ndarray          # (H, W, 3)
+    features: np.ndarray         # (L, F, H, W) float32
+    keys: list[PathKeys]         # one per U-Net level, finest first
+
+
+def build_map(points: np.ndarray, config: PipelineConfig) -> LayerMap:
+    build = layerwise_nearest_map if config.projection == "layerwise" else interval_map
+    return build(points, config.height, config.width, config.ref_dists)
+
+
+def prepare(points: np.ndarray, config: PipelineConfig, levels: int, timings: dict | None = None) -> PreparedMap:
+    """Every pre-network stage; `timings` (if given) receives seconds per stage."""
+    import time
+
+    clock = time.perf_counter
+    t0 = clock()
+    layer_map = build_map(points, config)
+    t1 = clock()
+    surface = first_surface(layer_map, points)
+    normals = estimate_normals(surface, config.normals)
+    t2 = clock()
+    features = cell_features(layer_map, normals, surface.points)
+    samples = sample_paths(layer_map, surface, normals, points, config.paths)
+    keys = [path_keys(samples, level, config.paths.k_nearest) for level in range(levels)]
+    t3 = clock()
+    if timings is not None:
+        timings.update(projection=t1 - t0, normals=t2 - t1, paths_and_features=t3 - t2)
+    return PreparedMap(layer_map, surface, normals, features, keys)
+
+
+def batch_csr(keys_per_sample: list[PathKeys]) -> PathCSR:
+    """One CSR over a batch: sample b's pixels are offset by b * H * W (the network's flattening)."""
+    rows, cols = [], []
+    offset = 0
+    for keys in keys_per_sample:
+        rows.append(keys.row + offset)
+        cols.append(keys.col + offset)
+        offset += keys.num_pixels
+    row = torch.from_numpy(np.concatenate(rows))
+    col = torch.from_numpy(np.concatenate(cols))
+    crow = torch.zeros(offset + 1, dtype=torch.int64)
+    crow[1:] = torch.cumsum(torch.bincount(row, minlength=offset), 0)
+    return PathCSR(crow=crow, col=col, row=row, num_pixels=offset)

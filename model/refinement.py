@@ -1,0 +1,90 @@
+"""The per-point refinement head: classifies each input point, not each cell.
+
+A cell holds one sampled return; every point of its pixel near that layer inherits its label, which
+caps what the paper's unprojection can reach (DESIGN.md, "The ceiling of the representation"). In
+the spirit of RangeNet++'s range-aware post-processing, this head looks at each point's own range
+against the sampled ranges of its pixel's layers and of the eight neighbouring pixels, the cell
+probabilities there, and the network's last features at its cell, and predicts the point's label.
+It is trained on per-point labels with the network frozen.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from model.projection import LayerMap
+from model.unprojection import SortedPointLayers, own_layer_mean
+
+NEIGHBOUR_OFFSETS = [(du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1) if (du, dv) != (0, 0)]
+GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
+
+
+def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
+    """Range differences squashed to (-1, 1): what matters is near or far, within metres."""
+    return np.tanh(np.nan_to_num(gap, posinf=1e3, neginf=-1e3) / scale)
+
+
+def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
+                   cell_features: np.ndarray | None = None) -> np.ndarray:
+    """(M, GEOMETRY_FEATURES + C) float32 features for the kept points, in the map's sorted order.
+
+    `prob` is (L, H, W); `cell_features` (L, H, W, C) from the network's last block, or None.
+    """
+    num_layers, h, w = prob.shape
+    flat_prob = prob.reshape(num_layers, -1)
+    flat_rng = layer_map.ranges.reshape(num_layers, -1)
+    flat_valid = layer_map.valid.reshape(num_layers, -1)
+    pix, rng = layers.pixel, layers.range
+    t_min = layer_map.t_min.reshape(-1)[pix]
+    t_max = layer_map.t_max.reshape(-1)[pix]
+    below = np.clip(layers.below, 0, num_layers - 1)
+    above = np.clip(layers.above, 0, num_layers - 1)
+    has_below = (layers.below >= 0).astype(np.float32)
+    has_above = (layers.above < num_layers).astype(np.float32)
+
+    columns = [
+        rng / 50.0,
+        _clip_gap(rng - t_min, 10.0),
+        _clip_gap(t_max - rng, 10.0),
+        np.log1p(layer_map.count.reshape(-1)[pix]) / 3.0,
+        (layers.own_count > 0).astype(np.float32),
+        own_layer_mean(layer_map, prob, layers),
+        _clip_gap(np.abs(flat_rng[layers.nearest, pix] - rng)),
+        flat_prob[layers.eq5, pix],
+        _clip_gap(flat_rng[layers.eq5, pix] - rng),
+        has_below * flat_prob[below, pix],
+        has_below * _clip_gap(rng - flat_rng[below, pix]),
+        has_above * flat_prob[above, pix],
+        has_above * _clip_gap(flat_rng[above, pix] - rng),
+        flat_prob[:, pix].max(axis=0),
+    ]
+    u, v = pix % w, pix // w
+    for du, dv in NEIGHBOUR_OFFSETS:
+        nv = v + dv
+        inside = (nv >= 0) & (nv < h)
+        nb = np.clip(nv, 0, h - 1) * w + (u + du) % w
+        ok = inside & flat_valid[layers.eq5, nb]
+        columns += [ok.astype(np.float32),
+                    ok * flat_prob[layers.eq5, nb],
+                    ok * _clip_gap(flat_rng[layers.eq5, nb] - rng)]
+    feats = np.stack(columns, axis=1).astype(np.float32)
+    if cell_features is not None:
+        flat_cells = cell_features.reshape(num_layers, h * w, -1)
+        feats = np.concatenate([feats, flat_cells[layers.nearest, pix].astype(np.float32)], axis=1)
+    return feats
+
+
+class RefinementHead(nn.Module):
+    """A small MLP over `point_features`: per-point logit of being virtual."""
+
+    def __init__(self, in_features: int, hidden: int = 48):
+        super().__init__()
+        self.in_features = in_features
+        self.mlp = nn.Sequential(
+            nn.Linear(in_features, hidden), nn.GELU(),
+            nn.Linear(hidden, hidden), nn.GELU(),
+            nn.Linear(hidden, 1))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.mlp(features).squeeze(-1)

@@ -1,0 +1,31 @@
+"""NPY scans: N x 3 (x, y, z) or N x 4, the 3DRN layout whose 4th column is the label."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from model.errors import ScanInputError
+from model.scan_io.scan import Scan
+
+
+def read_npy(path: Path) -> Scan:
+    try:
+        array = np.load(path, allow_pickle=False, mmap_mode="r")
+    except (ValueError, OSError, EOFError) as error:
+        raise ScanInputError(f"{path.name}: not a readable NPY array ({error})") from error
+    if array.ndim != 2 or array.shape[1] not in (3, 4):
+        raise ScanInputError(f"{path.name}: expected an N x 3 or N x 4 array, got shape {array.shape}")
+    if not np.issubdtype(array.dtype, np.number):
+        raise ScanInputError(f"{path.name}: expected numbers, got dtype {array.dtype}")
+    array = np.asarray(array)
+    labels = None
+    if array.shape[1] == 4:
+        column = array[:, 3]
+        if np.all((column == 0) | (column == 1)):
+            labels = column.astype(np.uint8)
+    return Scan(points=array[:, :3].astype(np.float64), format="npy", source=array, labels=labels)
+
+
+def write_npy(scan: Scan, keep: np.ndarray, path: Path) -> None:
+    np.save(path, scan.source[keep])
