@@ -37,7 +37,7 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     say = progress or (lambda message: None)
 
     say("projecting to the Layer-Wise Nearest Point Map")
-    prepared = prepare(local, bundle.pipeline, bundle.network.config.depth + 1, timings)
+    prepared = prepare(local, bundle.pipeline, bundle.network.config.path_levels, timings)
     say("running the network")
     t0 = time.perf_counter()
     prob, cell_feats = predict_cells(bundle, prepared)

@@ -23,27 +23,33 @@ FEATURE_NAMES = (
 
 
 def cell_features(layer_map: LayerMap, normals: np.ndarray, first_points: np.ndarray) -> np.ndarray:
-    """(L, F, H, W) float32 features; all zero where a cell is invalid."""
+    """(L, F, H, W) float32 features; all zero where a cell is invalid.
+
+    Written feature by feature into one preallocated float32 array: the map has L x H x W cells
+    (4 M at the default size), and float64 temporaries or a final np.stack would triple the time.
+    """
     m = layer_map.ranges
     valid = layer_map.valid
-    t_min = layer_map.t_min[None]
-    t_max = layer_map.t_max[None]
+    num_layers, h, w = m.shape
+    out = np.empty((num_layers, len(FEATURE_NAMES), h, w), dtype=np.float32)
     d = layer_map.ref_dists.astype(np.float32)[:, None, None]
-    new_return = np.ones_like(valid)
-    new_return[1:] = layer_map.index[1:] != layer_map.index[:-1]
     norm = np.linalg.norm(first_points, axis=-1)
     rays = first_points / np.maximum(norm, 1e-9)[..., None]
     incidence = np.abs(np.einsum("hwc,hwc->hw", rays, normals)).astype(np.float32)
-    count = np.log1p(layer_map.count.astype(np.float32))[None] / 3.0
-    feats = np.stack([
-        valid.astype(np.float32),
-        m / 50.0,
-        (m - t_min) / 10.0,
-        (t_max - m) / 10.0,
-        np.broadcast_to(count, m.shape),
-        np.minimum(np.abs(m - d) / 5.0, 4.0),
-        new_return.astype(np.float32),
-        np.broadcast_to(incidence[None], m.shape),
-    ], axis=1).astype(np.float32)
-    feats *= valid[:, None]
-    return feats
+
+    out[:, 0] = valid
+    np.multiply(m, np.float32(1 / 50.0), out=out[:, 1])
+    np.subtract(m, layer_map.t_min[None], out=out[:, 2])
+    out[:, 2] *= np.float32(0.1)
+    np.subtract(layer_map.t_max[None], m, out=out[:, 3])
+    out[:, 3] *= np.float32(0.1)
+    out[:, 4] = (np.log1p(layer_map.count.astype(np.float32)) / np.float32(3.0))[None]
+    np.subtract(m, d, out=out[:, 5])
+    np.abs(out[:, 5], out=out[:, 5])
+    out[:, 5] *= np.float32(0.2)
+    np.minimum(out[:, 5], np.float32(4.0), out=out[:, 5])
+    out[0, 6] = 1.0
+    np.not_equal(layer_map.index[1:], layer_map.index[:-1], out=out[1:, 6], casting="unsafe")
+    out[:, 7] = incidence[None]
+    out *= valid[:, None]
+    return out

@@ -13,7 +13,7 @@ from model.unprojection import (
 
 @torch.inference_mode()
 def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarray, np.ndarray]:
-    """(prob (L, H, W), last-block features (L, H, W, C)) for one scan."""
+    """(prob (L, H, W), last tokens (T, H, W, C)) for one scan."""
     features = torch.from_numpy(prepared.features)[None]
     paths = [batch_csr([keys]) for keys in prepared.keys]
     logits, cell_feats = bundle.network(features, paths, return_features=True)

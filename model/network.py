@@ -1,6 +1,8 @@
 """The Virtual Point Removal Network: a U-Net of nine Symmetry Attention Blocks.
 
-Tensors are (B, L, C, H, W): every pixel holds L layer tokens of C channels. A Symmetry Attention
+Tensors are (B, T, H, W, C): every pixel holds T layer tokens of C channels, T = L / layer_group
+(the paper: one token per layer; the CPU preset merges groups of adjacent layers into one token,
+which cuts the token count where almost every layer repeats its neighbour). A Symmetry Attention
 Block mixes them three ways, each a pre-norm residual step:
 - GPSA across the L layers of one pixel (ConViT's gated positional self-attention: content
   attention and a learned attention on the relative layer offset, mixed by a per-head gate);
@@ -8,6 +10,10 @@ Block mixes them three ways, each a pre-norm residual step:
   path keys (model.path_attention, a sparse formulation with its own backward);
 - LeFF (Uformer): linear up, depthwise 3 x 3 convolution over the image, GELU, linear down.
 The ERP wraps around in azimuth, so every spatial convolution pads the width circularly.
+
+`stem_stride` 2 (the CPU preset) runs the nine blocks from half resolution: a strided convolution
+embeds the map, a transposed one brings the last block back to full resolution, where it is fused
+with the full-resolution embedding so each cell's own features reach the head.
 """
 from __future__ import annotations
 
@@ -35,17 +41,31 @@ class NetworkConfig(BaseModel):
     leff_expansion: int = 2
     attention: AttentionKind = Field("ray_path", description="spatial attention (ablations use the others)")
     window: int = Field(8, description="window size for the h_window / hv_window ablations")
+    layer_group: int = Field(1, ge=1, description="adjacent layers merged into one token")
+    stem_stride: Literal[1, 2] = Field(1, description="2: the blocks start at half resolution")
 
     @property
     def depth(self) -> int:
         """Number of downsamplings: nine blocks are four down, a bottleneck, four up."""
         return len(self.channels) // 2
 
+    @property
+    def tokens(self) -> int:
+        if self.num_layers % self.layer_group:
+            raise ValueError("num_layers must be divisible by layer_group")
+        return self.num_layers // self.layer_group
+
+    @property
+    def path_levels(self) -> list[int]:
+        """The grid levels (0 = full resolution) the blocks run at, finest first."""
+        first = 0 if self.stem_stride == 1 else 1
+        return list(range(first, first + self.depth + 1))
+
     @classmethod
     def preset(cls, name: str, **overrides) -> "NetworkConfig":
         presets = {
             "paper": dict(name="paper", channels=(32, 64, 128, 256, 512, 256, 128, 64, 32), gpsa_heads=2),
-            "cpu": dict(name="cpu"),
+            "cpu": dict(name="cpu", layer_group=4, stem_stride=2, channels=(16, 24, 32, 48, 64, 48, 32, 24, 16)),
         }
         if name not in presets:
             raise ValueError(f"unknown network preset {name!r}; choose one of {sorted(presets)}")
@@ -84,14 +104,14 @@ class LayerGPSA(nn.Module):
     (attending to neighbouring layers), the gate sigmoid(lambda_h) lets each head move to content.
     """
 
-    def __init__(self, channels: int, heads: int, num_layers: int):
+    def __init__(self, channels: int, heads: int, num_tokens: int):
         super().__init__()
         self.heads = heads
         self.head_dim = max(channels // heads, 1)
         self.qk = nn.Linear(channels, 2 * heads * self.head_dim, bias=False)
         self.v = nn.Linear(channels, heads * self.head_dim, bias=False)
         self.proj = nn.Linear(heads * self.head_dim, channels)
-        offsets = torch.arange(num_layers, dtype=torch.float32)
+        offsets = torch.arange(num_tokens, dtype=torch.float32)
         delta = offsets[None, :] - offsets[:, None]
         self.register_buffer("rel", torch.stack([delta, delta ** 2], dim=-1), persistent=False)
         self.pos = nn.Parameter(torch.tensor([[0.0, -1.0]] * heads))
@@ -156,7 +176,7 @@ class SymmetryAttentionBlock(nn.Module):
     def __init__(self, channels: int, config: NetworkConfig):
         super().__init__()
         self.norm_layers = nn.LayerNorm(channels)
-        self.gpsa = LayerGPSA(channels, config.gpsa_heads, config.num_layers)
+        self.gpsa = LayerGPSA(channels, config.gpsa_heads, config.tokens)
         self.norm_spatial = nn.LayerNorm(channels) if config.attention != "none" else None
         if config.attention == "ray_path":
             self.spatial = RayPathAttention(channels)
@@ -189,7 +209,7 @@ class Resample(nn.Module):
 
 
 class VirtualPointNet(nn.Module):
-    """Map features (B, L, F, H, W) and path keys per level -> logits (B, L, H, W)."""
+    """Map features (B, L, F, H, W) and path keys per block level -> logits (B, L, H, W)."""
 
     def __init__(self, config: NetworkConfig):
         super().__init__()
@@ -197,21 +217,29 @@ class VirtualPointNet(nn.Module):
         ch, depth = config.channels, config.depth
         if len(ch) != 2 * depth + 1:
             raise ValueError("channels must list an odd number of blocks: down, bottleneck, up")
-        self.embed = nn.Linear(config.in_features, ch[0])
+        group_features = config.in_features * config.layer_group
+        self.embed = nn.Linear(group_features, ch[0])
+        self.stem = Resample(ch[0], ch[0], down=True) if config.stem_stride == 2 else None
         self.blocks = nn.ModuleList(SymmetryAttentionBlock(c, config) for c in ch)
         self.downs = nn.ModuleList(Resample(ch[i], ch[i + 1], down=True) for i in range(depth))
         self.ups = nn.ModuleList(Resample(ch[depth + i], ch[depth + i + 1], down=False) for i in range(depth))
         self.fuse = nn.ModuleList(nn.Linear(2 * ch[depth + i + 1], ch[depth + i + 1]) for i in range(depth))
-        self.head = nn.Linear(ch[-1], 1)
+        if self.stem is not None:
+            self.unstem = Resample(ch[-1], ch[-1], down=False)
+            self.fuse_full = nn.Linear(2 * ch[-1], ch[-1])
+        self.head = nn.Linear(ch[-1], config.layer_group)
 
     def forward(self, features: torch.Tensor, paths: list[PathCSR | None],
                 return_features: bool = False):
-        """Logits (B, L, H, W); with `return_features` also the last block's tokens (B, L, H, W, C),
-        which the per-point refinement head reads."""
-        depth = self.config.depth
+        """Logits (B, L, H, W); with `return_features` also the last tokens (B, T, H, W, C), which
+        the per-point refinement head reads. `paths[i]` holds the keys of block level i."""
+        cfg, depth = self.config, self.config.depth
         if len(paths) < depth + 1:
             raise ValueError(f"need path keys for {depth + 1} levels, got {len(paths)}")
-        x = self.embed(features.permute(0, 1, 3, 4, 2))  # channels-last tokens (B, L, H, W, C)
+        b, num_layers, f, h, w = features.shape
+        tokens = features.reshape(b, cfg.tokens, cfg.layer_group, f, h, w).permute(0, 1, 4, 5, 2, 3)
+        full = self.embed(tokens.reshape(b, cfg.tokens, h, w, cfg.layer_group * f))
+        x = self.stem(full) if self.stem is not None else full
         skips = []
         for level in range(depth):
             x = self.blocks[level](x, paths[level])
@@ -223,5 +251,8 @@ class VirtualPointNet(nn.Module):
             x = self.ups[i](x)
             x = self.fuse[i](torch.cat([x, skips[level]], dim=-1))
             x = self.blocks[depth + 1 + i](x, paths[level])
-        logits = self.head(x).squeeze(-1)
+        if self.stem is not None:
+            x = self.fuse_full(torch.cat([self.unstem(x), full], dim=-1))
+        logits = self.head(x)  # (B, T, H, W, group)
+        logits = logits.permute(0, 1, 4, 2, 3).reshape(b, num_layers, h, w)
         return (logits, x) if return_features else logits

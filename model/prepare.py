@@ -12,7 +12,7 @@ from model.features import cell_features
 from model.normals import FirstSurface, estimate_normals, first_surface
 from model.path_attention import PathCSR
 from model.projection import LayerMap, interval_map, layerwise_nearest_map
-from model.ray_paths import PathKeys, path_keys, sample_paths
+from model.ray_paths import PathKeys, path_keys_per_level, sample_paths
 
 
 @dataclass
@@ -21,7 +21,7 @@ class PreparedMap:
     surface: FirstSurface
     normals: np.ndarray          # (H, W, 3)
     features: np.ndarray         # (L, F, H, W) float32
-    keys: list[PathKeys]         # one per U-Net level, finest first
+    keys: list[PathKeys]         # one per block level, finest first
 
 
 def build_map(points: np.ndarray, config: PipelineConfig) -> LayerMap:
@@ -29,8 +29,10 @@ def build_map(points: np.ndarray, config: PipelineConfig) -> LayerMap:
     return build(points, config.height, config.width, config.ref_dists)
 
 
-def prepare(points: np.ndarray, config: PipelineConfig, levels: int, timings: dict | None = None) -> PreparedMap:
-    """Every pre-network stage; `timings` (if given) receives seconds per stage."""
+def prepare(points: np.ndarray, config: PipelineConfig, levels: list[int],
+            timings: dict | None = None) -> PreparedMap:
+    """Every pre-network stage, with path keys on the grid `levels` the blocks run at (0 = full
+    resolution); `timings` (if given) receives seconds per stage."""
     import time
 
     clock = time.perf_counter
@@ -42,7 +44,7 @@ def prepare(points: np.ndarray, config: PipelineConfig, levels: int, timings: di
     t2 = clock()
     features = cell_features(layer_map, normals, surface.points)
     samples = sample_paths(layer_map, surface, normals, points, config.paths)
-    keys = [path_keys(samples, level, config.paths.k_nearest) for level in range(levels)]
+    keys = path_keys_per_level(samples, levels, config.paths.k_nearest)
     t3 = clock()
     if timings is not None:
         timings.update(projection=t1 - t0, normals=t2 - t1, paths_and_features=t3 - t2)

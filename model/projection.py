@@ -127,16 +127,17 @@ class LayerMap:
 def _sort_by_pixel_and_range(projection: Projection) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Indices of kept points sorted by (pixel, range), with their pixels and ranges.
 
-    One argsort of a combined float64 key (pixel * span + range) is faster than a lexsort; the span
-    is above the largest range so pixels never interleave.
+    Sorted by range first, then stably by pixel: numpy's stable sort of integers is a radix sort,
+    so the second pass is linear, and the order is exact (a combined float key pixel * span + range
+    would reorder near-equal ranges by rounding).
     """
     kept_idx = np.flatnonzero(projection.kept)
-    pixel = (projection.v[kept_idx] * projection.width + projection.u[kept_idx])
     rng = projection.ranges[kept_idx]
-    span = float(rng.max()) * 1.0001 + 1.0 if rng.size else 1.0
-    order_in_kept = np.argsort(pixel * span + rng, kind="stable")
-    order = kept_idx[order_in_kept]
-    return order, pixel[order_in_kept], rng[order_in_kept]
+    by_range = np.argsort(rng)
+    pixel = projection.v[kept_idx] * projection.width + projection.u[kept_idx]
+    by_pixel = np.argsort(pixel[by_range], kind="stable")
+    order_in_kept = by_range[by_pixel]
+    return kept_idx[order_in_kept], pixel[order_in_kept], rng[order_in_kept]
 
 
 def _segments(sorted_pixel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

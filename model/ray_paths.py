@@ -38,12 +38,12 @@ def reflect(rays: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PathSamples:
-    """The sampled path of every query pixel, as continuous ERP positions at full resolution."""
+    """Every path sample as a flat list: the query pixel it belongs to and its continuous ERP
+    position at full resolution."""
 
-    query: np.ndarray   # (Q,) int64 flat pixel (v * W + u) of each pixel that has a path
-    u: np.ndarray       # (Q, S) float64 continuous column of each sample
-    v: np.ndarray       # (Q, S) float64 continuous row
-    valid: np.ndarray   # (Q, S) bool
+    query: np.ndarray   # (S,) int64 flat pixel (v * W + u) of the pixel whose path it samples
+    u: np.ndarray       # (S,) float64 continuous column
+    v: np.ndarray       # (S,) float64 continuous row
     height: int
     width: int
 
@@ -52,42 +52,44 @@ def sample_paths(layer_map: LayerMap, surface: FirstSurface, normals: np.ndarray
                  config: PathConfig = PathConfig()) -> PathSamples:
     """Samples q(s) = p_1 + s r_bar along every pixel's reflected ray, projected with Eq. 1.
 
-    `points` is the sensor-frame cloud the map was built from. The samples at the sampled
-    returns use each return's own ray rather than the pixel's: a return p at range t_min + s along
-    its ray has its mirror counterpart at p - 2 ((p - p_1) . n) n, which is q(s) for that ray. A
-    pixel spans about 0.7 degrees at 256 x 512, so the pixel's own ray can miss the counterpart's
-    pixel by one or two pixels where the exact ray does not.
+    `points` is the sensor-frame cloud the map was built from. The samples at the sampled returns
+    use each return's own ray rather than the pixel's: a return p at range t_min + s along its ray
+    has its mirror counterpart at p - 2 ((p - p_1) . n) n, which is q(s) for that ray. A pixel spans
+    about 0.7 degrees at 256 x 512, so the pixel's own ray can miss the counterpart's pixel by one
+    or two pixels where the exact ray does not.
     """
     h, w = layer_map.height, layer_map.width
     span = (layer_map.t_max - layer_map.t_min).reshape(-1)
     has_path = (layer_map.count.reshape(-1) >= 2) & surface.valid.reshape(-1) & (span >= config.min_span)
+    flat_points = surface.points.reshape(-1, 3)
+    flat_normals = normals.reshape(-1, 3)
     query = np.flatnonzero(has_path)
-    p1 = surface.points.reshape(-1, 3)[query]
-    n = normals.reshape(-1, 3)[query]
+    p1 = flat_points[query]
     rays = p1 / np.linalg.norm(p1, axis=1, keepdims=True)
-    r_bar = reflect(rays, n)
-
+    r_bar = reflect(rays, flat_normals[query])
     s = np.linspace(0.0, 1.0, config.uniform_samples)[None, :] * span[query][:, None]
-    positions = [p1[:, None, :] + s[..., None] * r_bar[:, None, :]]
-    valid = [np.ones(s.shape, dtype=bool)]
-    if config.return_samples:
-        index = layer_map.index.reshape(layer_map.num_layers, -1)[:, query].T  # (Q, L)
-        distinct = np.ones(index.shape, dtype=bool)
-        distinct[:, 1:] = index[:, 1:] != index[:, :-1]
-        distinct &= index >= 0
-        returns = points[np.maximum(index, 0)]
-        offset = np.einsum("qlc,qc->ql", returns - p1[:, None, :], n)
-        positions.append(returns - 2.0 * offset[..., None] * n[:, None, :])
-        valid.append(distinct)
-    q = np.concatenate(positions, axis=1)
-    valid = np.concatenate(valid, axis=1)
+    positions = [(p1[:, None, :] + s[..., None] * r_bar[:, None, :]).reshape(-1, 3)]
+    owners = [np.repeat(query, config.uniform_samples)]
 
-    dist = np.linalg.norm(q, axis=2)
-    valid &= dist > 1e-9
-    azimuth = np.arctan2(q[..., 1], q[..., 0])
-    elevation = np.arcsin(np.clip(q[..., 2] / np.maximum(dist, 1e-9), -1.0, 1.0))
+    if config.return_samples:
+        # The distinct returns the layers sampled are the sorted points with layer_count > 0.
+        sorted_pixel = layer_map.projection.pixel[layer_map.order]
+        chosen = (layer_map.layer_count > 0) & has_path[sorted_pixel]
+        owner = sorted_pixel[chosen]
+        returns = points[layer_map.order[chosen]]
+        n = flat_normals[owner]
+        offset = np.einsum("ij,ij->i", returns - flat_points[owner], n)
+        positions.append(returns - 2.0 * offset[:, None] * n)
+        owners.append(owner)
+    q = np.concatenate(positions)
+    owner = np.concatenate(owners)
+    dist = np.linalg.norm(q, axis=1)
+    ok = dist > 1e-9
+    q, owner, dist = q[ok], owner[ok], dist[ok]
+    azimuth = np.arctan2(q[:, 1], q[:, 0])
+    elevation = np.arcsin(np.clip(q[:, 2] / dist, -1.0, 1.0))
     u, v = angles_to_pixels(azimuth, elevation, h, w, continuous=True)
-    return PathSamples(query=query, u=u, v=v, valid=valid, height=h, width=w)
+    return PathSamples(query=owner, u=u, v=v, height=h, width=w)
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,7 @@ class PathKeys:
 
     def padded(self) -> tuple[np.ndarray, np.ndarray]:
         counts = np.bincount(self.row, minlength=self.num_pixels)
-        k_max = int(counts.max()) if counts.size and self.row.size else 0
+        k_max = int(counts.max()) if self.row.size else 0
         keys = np.full((self.num_pixels, max(k_max, 1)), -1, dtype=np.int64)
         start = np.cumsum(counts) - counts
         slot = np.arange(self.row.size) - start[self.row]
@@ -141,33 +143,52 @@ def path_keys(samples: PathSamples, level: int = 0, k_nearest: int = 4) -> PathK
     A coarse query pixel gathers the samples of every fine pixel it covers; the same continuous
     samples are projected onto the coarse grid. Paths may cross the azimuth seam (u wraps).
     """
-    scale = 2 ** level
-    h, w = samples.height // scale, samples.width // scale
-    fine_u = samples.query % samples.width
-    fine_v = samples.query // samples.width
-    query = (fine_v // scale) * w + (fine_u // scale)
+    return path_keys_per_level(samples, [level], k_nearest)[0]
 
-    # Deduplicate samples per query cell before expanding to K pixels: consecutive samples of one
-    # path often fall in the same cell, more so on coarse grids. Quantizing to half a pixel keeps
-    # the K-nearest set exact for K = 1 and K = 4 (it changes only at half-pixel lines).
-    su = samples.u / scale
-    sv = samples.v / scale
-    half_u = np.floor(su * 2.0).astype(np.int64)
-    half_v = np.clip(np.floor(sv * 2.0).astype(np.int64), -2, 2 * h + 1)
-    if k_nearest in (1, 4):
-        row = np.broadcast_to(query[:, None], su.shape)[samples.valid]
-        cell = (half_v[samples.valid] + 2) * (4 * w + 8) + (half_u[samples.valid] % (2 * w))
-        unique_pairs = np.unique(row * ((2 * h + 4) * (4 * w + 8)) + cell)
-        row = unique_pairs // ((2 * h + 4) * (4 * w + 8))
-        cell = unique_pairs % ((2 * h + 4) * (4 * w + 8))
-        su = ((cell % (4 * w + 8)) + 0.5) / 2.0
-        sv = ((cell // (4 * w + 8)) - 2 + 0.5) / 2.0
-    else:
-        row = np.broadcast_to(query[:, None], su.shape)[samples.valid]
-        su, sv = su[samples.valid], sv[samples.valid]
 
-    ku, kv = _nearest_pixels(su, sv, k_nearest)
+def path_keys_per_level(samples: PathSamples, levels: list[int], k_nearest: int = 4) -> list[PathKeys]:
+    """`path_keys` for several levels at once, each level deduplicating the previous one's samples.
+
+    Samples are first reduced to unique (query pixel, half-pixel cell) pairs: consecutive samples
+    of a path often share a cell, more so on coarse grids, and for K = 1 or 4 the K nearest pixels
+    of a position change only at half-pixel lines, so one representative per half-cell is exact.
+    A level's half-cells are unions of the finer level's, so each level starts from the last.
+    """
+    if k_nearest not in (1, 4):
+        return [_keys_from_positions(samples.query, samples.u, samples.v, samples, lv, k_nearest)
+                for lv in levels]
+    fine_w = samples.width
+    row_u, row_v = samples.query % fine_w, samples.query // fine_w
+    cell_u = np.floor(samples.u * 2.0).astype(np.int64) % (2 * fine_w)
+    cell_v = np.floor(samples.v * 2.0).astype(np.int64)
+    done_level, out = 0, []
+    for level in sorted(levels):
+        shift = level - done_level
+        row_u, row_v, cell_u, cell_v = row_u >> shift, row_v >> shift, cell_u >> shift, cell_v >> shift
+        done_level = level
+        h, w = samples.height >> level, samples.width >> level
+        base = (2 * h + 2) * (2 * w)
+        packed = np.unique(((row_v * w + row_u) * base) + cell_v * (2 * w) + cell_u)
+        row, cell = packed // base, packed % base
+        row_u, row_v = row % w, row // w
+        cell_u, cell_v = cell % (2 * w), cell // (2 * w)
+        centre_u = (cell_u + 0.5) / 2.0
+        centre_v = (cell_v + 0.5) / 2.0
+        out.append(_keys_from_positions(row, centre_u, centre_v, samples, level, k_nearest, on_grid=True))
+    order = np.argsort(np.argsort(levels))
+    return [out[i] for i in order]
+
+
+def _keys_from_positions(query, u, v, samples: PathSamples, level: int, k: int,
+                         on_grid: bool = False) -> PathKeys:
+    """(query, key) pairs from continuous positions: `on_grid` when both are already at `level`."""
+    h, w = samples.height >> level, samples.width >> level
+    if not on_grid:
+        scale = 2 ** level
+        query = ((query // samples.width) // scale) * w + (query % samples.width) // scale
+        u, v = u / scale, v / scale
+    ku, kv = _nearest_pixels(u, v, k)
     ku = ku.astype(np.int64) % w
     kv = np.clip(kv.astype(np.int64), 0, h - 1)
-    pairs = np.unique(np.repeat(row, ku.shape[-1]) * (h * w) + (kv * w + ku).reshape(-1))
+    pairs = np.unique(np.repeat(query, ku.shape[-1]) * (h * w) + (kv * w + ku).reshape(-1))
     return PathKeys(row=pairs // (h * w), col=pairs % (h * w), height=h, width=w)

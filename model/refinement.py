@@ -29,7 +29,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
                    cell_features: np.ndarray | None = None) -> np.ndarray:
     """(M, GEOMETRY_FEATURES + C) float32 features for the kept points, in the map's sorted order.
 
-    `prob` is (L, H, W); `cell_features` (L, H, W, C) from the network's last block, or None.
+    `prob` is (L, H, W); `cell_features` (T, H, W, C) the network's last tokens (T = L / layer
+    group: a point reads the token of its nearest sampled layer), or None.
     """
     num_layers, h, w = prob.shape
     flat_prob = prob.reshape(num_layers, -1)
@@ -70,8 +71,10 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
                     ok * _clip_gap(flat_rng[layers.eq5, nb] - rng)]
     feats = np.stack(columns, axis=1).astype(np.float32)
     if cell_features is not None:
-        flat_cells = cell_features.reshape(num_layers, h * w, -1)
-        feats = np.concatenate([feats, flat_cells[layers.nearest, pix].astype(np.float32)], axis=1)
+        num_tokens = cell_features.shape[0]
+        flat_cells = cell_features.reshape(num_tokens, h * w, -1)
+        token = layers.nearest // (num_layers // num_tokens)
+        feats = np.concatenate([feats, flat_cells[token, pix].astype(np.float32)], axis=1)
     return feats
 
 

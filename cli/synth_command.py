@@ -1,0 +1,85 @@
+"""`vpr synth`: write labelled synthetic scans (ray-traced procedural scenes) in the 3DRN layout.
+
+    vpr synth -o data/synth --kinds street,office --count 100 --seed 0
+    vpr synth -o data/synth --base my_scene.ply --count 20 --step 0.3
+
+Each scan is DIR/KIND_SEED.npy (N x 4 float32: x, y, z, label), .intensity.npy and .json.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from model.errors import ScanInputError
+from model.synth import (BASE_KIND, SCENE_KINDS, ScannerRanges, generate_scan, generate_scan_from_base,
+                         load_base, write_3drn)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "synth", help="generate labelled synthetic scans for training",
+        description="Ray-trace procedural scenes (or a base scene with random reflectors) into "
+                    "labelled terrestrial scans: DIR/KIND_SEED.npy (N x 4 float32 x, y, z, label; "
+                    "1 = virtual), .intensity.npy and .json. The same kind and seed give identical files.")
+    parser.add_argument("-o", "--output", required=True, type=Path, metavar="DIR",
+                        help="folder to write the scans into (created if missing)")
+    parser.add_argument("--kinds", default=None, metavar="K1,K2",
+                        help=f"comma-separated scene kinds out of {','.join(SCENE_KINDS)} "
+                             "(default: all of them, or none when --base is given)")
+    parser.add_argument("--count", type=int, default=1, metavar="N", help="scans per kind (default 1)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="first seed; scan i of a kind has seed S + i (default 0)")
+    parser.add_argument("--step", type=float, default=None, metavar="DEG",
+                        help="fixed angular step in degrees (default: random per scan, 0.15..0.5)")
+    parser.add_argument("--base", type=Path, default=None, metavar="SCENE.ply",
+                        help="also make --count scans of this triangle-mesh or point-cloud PLY with "
+                             "random glass and mirror rectangles inserted (the paper's procedure)")
+    parser.set_defaults(func=run)
+
+
+def parse_kinds(text: str | None, has_base: bool) -> list[str]:
+    if text is None:
+        return [] if has_base else list(SCENE_KINDS)
+    kinds = [kind.strip() for kind in text.split(",") if kind.strip()]
+    unknown = [kind for kind in kinds if kind not in SCENE_KINDS]
+    if unknown:
+        raise ScanInputError(f"unknown scene kind(s) {', '.join(unknown)}; choose from "
+                             f"{', '.join(SCENE_KINDS)} (or use --base for your own scene)")
+    if not kinds:
+        raise ScanInputError("--kinds is empty; name at least one of " + ", ".join(SCENE_KINDS))
+    return kinds
+
+
+def run(args: argparse.Namespace) -> int:
+    kinds = parse_kinds(args.kinds, args.base is not None)
+    if args.count < 1:
+        raise ScanInputError(f"--count must be at least 1, got {args.count}")
+    if args.seed < 0:
+        raise ScanInputError(f"--seed must be non-negative, got {args.seed}")
+    if args.step is not None and not 0.0 < args.step <= 10.0:
+        raise ScanInputError(f"--step must be in (0, 10] degrees, got {args.step}")
+    ranges = ScannerRanges().with_fixed_step(args.step) if args.step is not None else ScannerRanges()
+    base = load_base(args.base) if args.base is not None else None
+    jobs = [(kind, seed) for kind in kinds for seed in range(args.seed, args.seed + args.count)]
+    if base is not None:
+        jobs += [(BASE_KIND, seed) for seed in range(args.seed, args.seed + args.count)]
+    args.output.mkdir(parents=True, exist_ok=True)
+
+    started = time.perf_counter()
+    points = virtual = 0
+    for number, (kind, seed) in enumerate(jobs, start=1):
+        if kind == BASE_KIND:
+            scan = generate_scan_from_base(base, seed, ranges=ranges)
+        else:
+            scan = generate_scan(kind, seed, ranges=ranges)
+        write_3drn(scan, args.output / f"{kind}_{seed:06d}")
+        points += len(scan)
+        virtual += scan.virtual_count
+        print(f"[{number}/{len(jobs)}] {kind} seed {seed}: {len(scan):,} points, "
+              f"{100.0 * scan.virtual_share:.1f}% virtual, step {scan.scanner.step_deg:.3f} deg, "
+              f"{scan.seconds:.2f} s", file=sys.stderr, flush=True)
+    print(f"wrote {len(jobs)} scans ({points:,} points, {100.0 * virtual / max(points, 1):.1f}% virtual) "
+          f"to {args.output} in {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    return 0

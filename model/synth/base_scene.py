@@ -1,0 +1,192 @@
+"""The paper's own procedure on a user's scene: a base mesh (or point cloud) with random planar
+reflectors inserted in view of the scanner.
+
+`load_base` reads a PLY once: a triangle mesh is used as is; a point cloud is turned into tiny
+square splats (two triangles per point, sized from the local point spacing, oriented by the file's
+normals or else facing the scanner). `from_base(base, rng)` then inserts 1-4 random rectangles of
+glass, tinted glass, mirror or polished metal (or a horizontal water sheet) where the scanner sees
+them, and returns the `Scene`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import cKDTree
+
+from model.errors import ScanInputError
+from model.synth.materials import Material
+from model.synth.primitives import rectangle
+from model.synth.raytrace import cast
+from model.synth.scene import Scene, SceneBuilder
+
+SCANNER_HEIGHT = 1.6          # metres above the guessed ground when the origin is chosen for the user
+MAX_SPLAT_POINTS = 3_000_000  # larger clouds are voxel-downsampled first
+
+
+@dataclass(frozen=True)
+class BaseGeometry:
+    """A user's scene in the scanner frame (scanner at the origin): vertices (V, 3), triangles (T, 3)."""
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    source: str
+    from_points: bool
+    origin: tuple[float, float, float]   # where the scanner stands, in the file's coordinates
+
+
+def load_base(path: str | Path, origin=None) -> BaseGeometry:
+    """Read a triangle-mesh or point-cloud PLY and move it into the scanner frame.
+
+    origin: the scanner position in the file's coordinates. By default the file's own origin when
+    it lies inside the scene's horizontal extent (a scan in its sensor frame), else the horizontal
+    centre of the scene, SCANNER_HEIGHT above the ground found there.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScanInputError(f"base scene {str(path)!r} does not exist or is not a file; "
+                             "give a triangle-mesh or point-cloud .ply")
+    if path.suffix.lower() != ".ply":
+        raise ScanInputError(f"base scene {path.name!r} is not a .ply file; convert it to PLY "
+                             "(a triangle mesh, or a point cloud) first")
+    mesh = o3d.io.read_triangle_mesh(str(path)) if _ply_face_count(path) > 0 else None
+    if mesh is not None and len(mesh.triangles) > 0:
+        vertices = np.asarray(mesh.vertices, np.float64)
+        triangles = np.asarray(mesh.triangles, np.int64)
+        from_points = False
+    else:
+        cloud = o3d.io.read_point_cloud(str(path))
+        if len(cloud.points) == 0:
+            raise ScanInputError(f"base scene {path.name!r} holds neither triangles nor points "
+                                 "(unreadable or empty PLY); give a mesh or point-cloud .ply")
+        if len(cloud.points) > MAX_SPLAT_POINTS:
+            extent = cloud.get_max_bound() - cloud.get_min_bound()
+            voxel = float(np.sqrt(np.prod(np.sort(extent)[1:]) / MAX_SPLAT_POINTS)) or 0.01
+            cloud = cloud.voxel_down_sample(voxel)
+        points = np.asarray(cloud.points, np.float64)
+        normals = np.asarray(cloud.normals, np.float64) if cloud.has_normals() else None
+        from_points = True
+    if not np.all(np.isfinite(vertices if not from_points else points)):
+        raise ScanInputError(f"base scene {path.name!r} has non-finite coordinates")
+    coordinates = points if from_points else vertices
+    origin = np.asarray(_default_origin(coordinates) if origin is None else origin, np.float64)
+    if from_points:
+        vertices, triangles = splat_points(points - origin, normals)
+    else:
+        vertices = vertices - origin
+    return BaseGeometry(vertices=vertices, triangles=triangles, source=path.name,
+                        from_points=from_points, origin=tuple(float(c) for c in origin))
+
+
+def splat_points(points: np.ndarray, normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each point as a small square (two triangles) of side 2x its 3rd-nearest-neighbour distance.
+
+    The square is perpendicular to the point's normal, or, without normals, to its line of sight
+    from the origin (the scanner).
+    """
+    count = len(points)
+    if count >= 4:
+        distance, _ = cKDTree(points).query(points, k=4, workers=-1)
+        size = np.clip(2.0 * distance[:, 3], 0.005, 0.5)
+    else:
+        size = np.full(count, 0.05)
+    if normals is None or len(normals) != count:
+        normals = -points
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    normals = np.where(length > 1e-12, normals / np.maximum(length, 1e-12), [0.0, 0.0, 1.0])
+    helper = np.where(np.abs(normals[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    u = np.cross(normals, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(normals, u)
+    half = (size / 2.0)[:, None]
+    corners = np.stack([points - half * u - half * v, points + half * u - half * v,
+                        points + half * u + half * v, points - half * u + half * v], axis=1)
+    first = 4 * np.arange(count)[:, None]
+    triangles = np.concatenate([first + [0, 1, 2], first + [0, 2, 3]])
+    return corners.reshape(-1, 3), triangles
+
+
+def from_base(base: BaseGeometry | str | Path, rng: np.random.Generator,
+              palette: dict[str, Material] | None = None, reflectors: tuple[int, int] = (1, 4)) -> Scene:
+    """The base scene with reflectors (count uniform in `reflectors`) inserted in view of the scanner."""
+    if not isinstance(base, BaseGeometry):
+        base = load_base(base)
+    builder = SceneBuilder("from_base", palette) if palette else SceneBuilder("from_base")
+    builder.add((base.vertices, base.triangles), "base")
+    line_of_sight = builder.build().raycaster()
+    for _ in range(int(rng.integers(reflectors[0], reflectors[1] + 1))):
+        for _attempt in range(10):
+            placed = _random_reflector(line_of_sight, rng)
+            if placed is not None:
+                for mesh, material in placed:
+                    builder.add(mesh, material)
+                break
+    return builder.build()
+
+
+def _random_reflector(line_of_sight, rng: np.random.Generator):
+    """One reflector placed between the scanner and what it sees in a random direction, or None."""
+    horizontal = rng.random() < 0.15
+    azimuth = rng.uniform(0.0, 2.0 * np.pi)
+    elevation = np.radians(rng.uniform(-35.0, -8.0) if horizontal else rng.uniform(-10.0, 20.0))
+    direction = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                          np.sin(elevation)])
+    t, _, _ = cast(line_of_sight, np.zeros((1, 3)), direction[None])
+    seen = float(t[0])
+    if horizontal:
+        if not np.isfinite(seen) or seen > 40.0:
+            return None
+        center = seen * direction + [0.0, 0.0, 0.02]   # a water sheet just above what is seen below
+        size = rng.uniform(2.0, 12.0, 2)
+        yaw = rng.uniform(0.0, np.pi)
+        u = np.array([np.cos(yaw), np.sin(yaw), 0.0]) * size[0]
+        v = np.array([-np.sin(yaw), np.cos(yaw), 0.0]) * size[1]
+        return [(rectangle(center - u / 2 - v / 2, u, v), "water")]
+    reach = min(seen, 40.0) if np.isfinite(seen) else 40.0
+    distance = rng.uniform(0.35, 0.85) * reach
+    if distance < 2.0:
+        return None
+    center = distance * direction
+    # Facing the scanner, then turned by a random yaw and tilt ("randomly sampled orientations").
+    yaw = azimuth + np.pi + np.radians(rng.uniform(-60.0, 60.0))
+    tilt = np.radians(rng.uniform(-15.0, 15.0))
+    normal = np.array([np.cos(tilt) * np.cos(yaw), np.cos(tilt) * np.sin(yaw), np.sin(tilt)])
+    across = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    up = np.cross(normal, across)
+    width, height = rng.uniform(1.5, 8.0), rng.uniform(1.2, 5.0)
+    u, v = across * width, up * height
+    material = str(rng.choice(["glass", "tinted_glass", "mirror", "polished_metal"], p=[0.4, 0.2, 0.3, 0.1]))
+    meshes = [(rectangle(center - u / 2 - v / 2, u, v), material)]
+    if material == "mirror":   # a mirror's back is its painted backing, 1 cm behind the silvered face
+        back = center - 0.01 * normal
+        meshes.append((rectangle(back - u / 2 - v / 2, u, v), "paint"))
+    return meshes
+
+
+def _default_origin(coordinates: np.ndarray) -> np.ndarray:
+    low, high = coordinates.min(axis=0), coordinates.max(axis=0)
+    if np.all(low[:2] <= 0.0) and np.all(high[:2] >= 0.0):
+        return np.zeros(3)
+    center = (low + high) / 2.0
+    near = np.hypot(coordinates[:, 0] - center[0], coordinates[:, 1] - center[1]) < 5.0
+    ground = np.percentile(coordinates[near, 2], 5) if near.any() else low[2]
+    return np.array([center[0], center[1], ground + SCANNER_HEIGHT])
+
+
+def _ply_face_count(path: Path) -> int:
+    """The number of faces a PLY header declares (0 for a point cloud); checks it is a PLY."""
+    with open(path, "rb") as handle:
+        head = handle.read(65536)
+    if not head.startswith(b"ply"):
+        raise ScanInputError(f"base scene {path.name!r} is not a PLY file (no 'ply' header); "
+                             "give a triangle-mesh or point-cloud .ply")
+    end = head.find(b"end_header")
+    if end < 0:
+        raise ScanInputError(f"base scene {path.name!r} has no complete PLY header")
+    for line in head[:end].decode("ascii", errors="replace").splitlines():
+        words = line.split()
+        if len(words) == 3 and words[0] == "element" and words[1] == "face":
+            return int(words[2]) if words[2].isdigit() else 0
+    return 0

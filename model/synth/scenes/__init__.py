@@ -1,0 +1,28 @@
+"""The procedural scene kinds: each a function (rng, palette) -> Scene in the scanner frame."""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from model.synth.materials import Material
+from model.synth.scene import Scene
+from model.synth.scenes.no_reflector import build_no_reflector
+from model.synth.scenes.office import build_office
+from model.synth.scenes.plant_room import build_plant_room
+from model.synth.scenes.plaza import build_plaza
+from model.synth.scenes.street import build_street
+from model.synth.scenes.symmetric import build_symmetric
+
+SceneFunction = Callable[[np.random.Generator, dict[str, Material]], Scene]
+
+SCENE_BUILDERS: dict[str, SceneFunction] = {
+    "street": build_street,
+    "office": build_office,
+    "plaza": build_plaza,
+    "plant_room": build_plant_room,
+    "symmetric": build_symmetric,
+    "no_reflector": build_no_reflector,
+}
+
+__all__ = ["SCENE_BUILDERS", "SceneFunction"]

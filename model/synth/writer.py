@@ -1,0 +1,59 @@
+"""Writing synthetic scans in the public 3DRN layout.
+
+NAME.npy            (N, 4) float32: x, y, z, label (1 = virtual, 0 = real), scanner at the origin
+NAME.intensity.npy  (N,) float32
+NAME.json           kind, seed, scanner parameters, counts (no timings: files are byte-identical
+                    for the same kind and seed)
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from model.synth.generate import SynthScan
+
+LAYOUT = "3DRN: N x 4 float32 (x, y, z, label); label 1 = virtual (reflection), 0 = real"
+
+
+def _stem(path_without_ext: str | Path) -> Path:
+    path = Path(path_without_ext)
+    return path.with_suffix("") if path.suffix == ".npy" else path
+
+
+def write_3drn(scan: SynthScan, path_without_ext: str | Path) -> dict[str, Path]:
+    """Write NAME.npy, NAME.intensity.npy and NAME.json; returns the three paths."""
+    stem = _stem(path_without_ext)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = {"points": stem.parent / f"{stem.name}.npy",
+             "intensity": stem.parent / f"{stem.name}.intensity.npy",
+             "meta": stem.parent / f"{stem.name}.json"}
+    table = np.concatenate([scan.points.astype(np.float32),
+                            scan.labels.astype(np.float32)[:, None]], axis=1)
+    np.save(paths["points"], np.ascontiguousarray(table, np.float32))
+    np.save(paths["intensity"], np.ascontiguousarray(scan.intensity, np.float32))
+    meta = {
+        "layout": LAYOUT,
+        "kind": scan.kind,
+        "seed": scan.seed,
+        "scanner": scan.scanner.to_dict(),
+        "grid_shape": list(scan.scanner.grid_shape),
+        "counts": {"points": len(scan), "virtual": scan.virtual_count,
+                   "real": len(scan) - scan.virtual_count,
+                   "pulses_with_returns": int(len(np.unique(scan.pulse)))},
+        "triangles": scan.triangle_count,
+    }
+    if scan.source is not None:
+        meta["base"] = scan.source
+    paths["meta"].write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    return paths
+
+
+def read_3drn(path_without_ext: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(points (N, 3) float32, labels (N,) uint8, intensity (N,) float32 or None) of a written scan."""
+    stem = _stem(path_without_ext)
+    table = np.load(stem.parent / f"{stem.name}.npy")
+    intensity_path = stem.parent / f"{stem.name}.intensity.npy"
+    intensity = np.load(intensity_path) if intensity_path.exists() else None
+    return table[:, :3], table[:, 3].astype(np.uint8), intensity

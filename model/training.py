@@ -1,0 +1,220 @@
+"""Training: the network on cell labels (Eq. 6), then the per-point refinement head on point labels.
+
+Scans are prepared once (map, features, path keys) and kept in memory; a horizontal flip of a map is
+the map of the cloud mirrored in y (u -> W - 1 - u), so a flipped sample flips its features and
+remaps its path keys on every level instead of being prepared again: geometry stays consistent.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+
+from model.checkpoint import ModelBundle, save_bundle
+from model.config import PipelineConfig
+from model.inference import predict_cells
+from model.loss import masked_bce
+from model.network import NetworkConfig, VirtualPointNet
+from model.prepare import PreparedMap, batch_csr, prepare
+from model.ray_paths import PathKeys
+from model.refinement import RefinementHead, point_features
+from model.unprojection import cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled
+
+
+class TrainConfig(BaseModel):
+    steps: int = 2000
+    lr: float = 1e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    weight_decay: float = 0.2
+    pos_weight: float | None = Field(4.0, description="weight of virtual cells in the BCE (None: Eq. 6 as is)")
+    flip_probability: float = 0.5
+    validate_every: int = 100
+    checkpoint_every: int = 100
+    seed: int = 0
+    refine_steps: int = 1500
+    refine_points_per_scan: int = 60000
+
+
+@dataclass
+class Sample:
+    name: str
+    prepared: PreparedMap
+    points: np.ndarray   # sensor frame
+    labels: np.ndarray   # (N,) uint8 per point
+    cells: np.ndarray    # (L, H, W) float32 cell labels
+
+
+def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A scan in the 3DRN layout: N x 4 float32 (x, y, z, label)."""
+    array = np.load(path)
+    return array[:, :3].astype(np.float64), (array[:, 3] > 0.5).astype(np.uint8)
+
+
+def prepare_sample(path: Path, pipeline: PipelineConfig, levels: list[int]) -> Sample:
+    points, labels = load_labelled(path)
+    prepared = prepare(points, pipeline, levels)
+    return Sample(path.stem, prepared, points, labels, cell_labels_from_points(prepared.layer_map, labels))
+
+
+def _flip_keys(keys: PathKeys) -> PathKeys:
+    w = keys.width
+    def mirror(flat):
+        return (flat // w) * w + (w - 1 - flat % w)
+    row, col = mirror(keys.row), mirror(keys.col)
+    order = np.lexsort((col, row))
+    return PathKeys(row=row[order], col=col[order], height=keys.height, width=w)
+
+
+def network_inputs(sample: Sample, flip: bool):
+    features, cells, valid = sample.prepared.features, sample.cells, sample.prepared.layer_map.valid
+    keys = sample.prepared.keys
+    if flip:
+        features, cells, valid = features[..., ::-1], cells[..., ::-1], valid[..., ::-1]
+        keys = [_flip_keys(k) for k in keys]
+    return (torch.from_numpy(np.ascontiguousarray(features))[None],
+            [batch_csr([k]) for k in keys],
+            torch.from_numpy(np.ascontiguousarray(cells))[None],
+            torch.from_numpy(np.ascontiguousarray(valid))[None])
+
+
+def point_metrics(labels: np.ndarray, predicted: np.ndarray) -> dict:
+    """Precision, recall, F1 with virtual as the positive class, and the share of real points removed."""
+    labels, predicted = labels.astype(bool), predicted.astype(bool)
+    tp = int((labels & predicted).sum())
+    fp = int((~labels & predicted).sum())
+    fn = int((labels & ~predicted).sum())
+    precision = tp / (tp + fp) if tp + fp else (1.0 if fn == 0 else 0.0)
+    recall = tp / (tp + fn) if tp + fn else 1.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    real = int((~labels).sum())
+    return {"precision": precision, "recall": recall, "f1": f1, "tp": tp, "fp": fp, "fn": fn,
+            "real_removed_share": fp / real if real else 0.0}
+
+
+def validate(network: VirtualPointNet, samples: list[Sample], pipeline: PipelineConfig) -> dict:
+    """Pooled point-level metrics with the nearest-sampled-range unprojection."""
+    bundle = ModelBundle("validation", pipeline, network)
+    network.eval()
+    labels, predicted = [], []
+    for sample in samples:
+        prob, _ = predict_cells(bundle, sample.prepared)
+        scores = unproject_nearest_sampled(sample.prepared.layer_map, prob)
+        labels.append(sample.labels)
+        predicted.append(scores >= pipeline.threshold)
+    network.train()
+    return point_metrics(np.concatenate(labels), np.concatenate(predicted))
+
+
+def train_network(network: VirtualPointNet, train: list[Sample], val: list[Sample], pipeline: PipelineConfig,
+                  config: TrainConfig, checkpoint: Path, log: Callable[[str], None] = print) -> list[dict]:
+    """AdamW on masked BCE, one scan per step; resumes from `checkpoint` if it exists."""
+    optimizer = torch.optim.AdamW(network.parameters(), lr=config.lr, betas=config.betas,
+                                  weight_decay=config.weight_decay)
+    rng = np.random.default_rng(config.seed)
+    history: list[dict] = []
+    start_step = 0
+    if checkpoint.exists():
+        state = torch.load(checkpoint, weights_only=False)
+        network.load_state_dict(state["network"])
+        optimizer.load_state_dict(state["optimizer"])
+        start_step, history = state["step"], state["history"]
+        rng = np.random.default_rng([config.seed, start_step])
+        log(f"resumed from step {start_step}")
+    network.train()
+    running, started = [], time.perf_counter()
+    for step in range(start_step, config.steps):
+        sample = train[int(rng.integers(len(train)))]
+        features, paths, cells, valid = network_inputs(sample, rng.random() < config.flip_probability)
+        loss = masked_bce(network(features, paths), cells, valid, config.pos_weight)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        running.append(loss.item())
+        done = step + 1
+        if done % config.validate_every == 0 or done == config.steps:
+            metrics = validate(network, val, pipeline) if val else {}
+            entry = {"step": done, "loss": float(np.mean(running)), "seconds": time.perf_counter() - started,
+                     **{k: metrics[k] for k in ("precision", "recall", "f1") if k in metrics}}
+            history.append(entry)
+            running = []
+            log(json.dumps(entry))
+        if done % config.checkpoint_every == 0 or done == config.steps:
+            tmp = checkpoint.with_suffix(".tmp")
+            torch.save({"network": network.state_dict(), "optimizer": optimizer.state_dict(),
+                        "step": done, "history": history}, tmp)
+            tmp.replace(checkpoint)
+    return history
+
+
+def refinement_data(network: VirtualPointNet, samples: list[Sample], pipeline: PipelineConfig,
+                    points_per_scan: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Point features and labels from the frozen network; every virtual point of a scan is kept and
+    real points are subsampled to `points_per_scan` in all."""
+    bundle = ModelBundle("refinement", pipeline, network).eval()
+    feats, labels = [], []
+    for sample in samples:
+        prob, cell_feats = predict_cells(bundle, sample.prepared)
+        layer_map = sample.prepared.layer_map
+        layers = sorted_point_layers(layer_map)
+        point_labels = sample.labels[layer_map.order]
+        virtual = np.flatnonzero(point_labels == 1)
+        real = np.flatnonzero(point_labels == 0)
+        take_real = rng.choice(real, size=min(real.size, max(points_per_scan - virtual.size, 0)), replace=False)
+        chosen = np.concatenate([virtual, take_real])
+        all_feats = point_features(layer_map, layers, prob, cell_feats)
+        feats.append(all_feats[chosen])
+        # Real points were subsampled: weight them back up so the head learns the true prior.
+        weight = np.concatenate([np.ones(virtual.size), np.full(take_real.size, real.size / max(take_real.size, 1))])
+        labels.append(np.stack([point_labels[chosen], weight], axis=1))
+    return torch.from_numpy(np.concatenate(feats)), torch.from_numpy(np.concatenate(labels).astype(np.float32))
+
+
+def train_refinement(network: VirtualPointNet, train: list[Sample], pipeline: PipelineConfig,
+                     config: TrainConfig, log: Callable[[str], None] = print) -> RefinementHead:
+    rng = np.random.default_rng(config.seed + 1)
+    feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng)
+    head = RefinementHead(feats.shape[1])
+    optimizer = torch.optim.AdamW(head.parameters(), lr=2e-3, weight_decay=1e-4)
+    batch = 8192
+    for step in range(config.refine_steps):
+        idx = torch.from_numpy(rng.integers(0, feats.shape[0], batch))
+        logits = head(feats[idx])
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(
+            logits, target[idx, 0], weight=target[idx, 1] / target[:, 1].mean())
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        if (step + 1) % 500 == 0:
+            log(json.dumps({"refine_step": step + 1, "loss": float(loss)}))
+    return head.eval()
+
+
+def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=("eq5", "nearest_sampled", "refined")) -> dict:
+    """Pooled point metrics per unprojection rule, and the ceiling of perfect cell labels."""
+    from model.inference import score_points
+    from model.unprojection import unproject_eq5
+
+    results = {}
+    labels = np.concatenate([s.labels for s in samples])
+    per_rule = {rule: [] for rule in rules}
+    ceiling = {"eq5": [], "nearest_sampled": []}
+    for sample in samples:
+        prob, cell_feats = predict_cells(bundle, sample.prepared)
+        for rule in rules:
+            if rule == "refined" and bundle.refinement is None:
+                continue
+            per_rule[rule].append(score_points(bundle, sample.prepared, prob, cell_feats, rule) >= bundle.pipeline.threshold)
+        ceiling["eq5"].append(unproject_eq5(sample.prepared.layer_map, sample.cells) >= 0.5)
+        ceiling["nearest_sampled"].append(unproject_nearest_sampled(sample.prepared.layer_map, sample.cells) >= 0.5)
+    for rule, predicted in per_rule.items():
+        if predicted:
+            results[rule] = point_metrics(labels, np.concatenate(predicted))
+    for rule, predicted in ceiling.items():
+        results[f"ceiling_{rule}"] = point_metrics(labels, np.concatenate(predicted))
+    return results

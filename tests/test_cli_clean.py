@@ -1,0 +1,135 @@
+"""`vpr clean` as a user runs it: a real process, files in and out, clear one-line errors."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from plyfile import PlyData, PlyElement
+
+from model import checkpoint
+from model.errors import ModelNotInstalledError
+from tests.conftest import mirror_room
+
+VPR = [sys.executable, "-m", "cli.main"]
+
+
+def run_vpr(*args, cwd=None):
+    return subprocess.run([*VPR, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def assert_clean_error(result, *fragments):
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    # Progress lines may come first; the error is one line, the last.
+    errors = [line for line in result.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 1 and result.stderr.rstrip().endswith(errors[0]), result.stderr
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+def test_no_installed_model_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(checkpoint, "DEFAULT_MODEL", tmp_path / "absent.pt")
+    with pytest.raises(ModelNotInstalledError, match="no model is installed"):
+        checkpoint.load_bundle(None)
+
+
+def test_missing_model_file(tmp_path):
+    scan = tmp_path / "scan.npy"
+    np.save(scan, np.ones((10, 3)))
+    assert_clean_error(run_vpr("clean", scan, "-o", tmp_path / "out.npy", "--model", tmp_path / "nope.pt"),
+                       "model file not found")
+
+
+@pytest.mark.parametrize("name, make, fragment", [
+    ("nan.npy", lambda p: np.save(p, np.array([[1.0, np.nan, 2.0], [1.0, 2.0, 3.0]])), "NaN"),
+    ("flat.npy", lambda p: np.save(p, np.ones((5, 2))), "N x 3 or N x 4"),
+    ("empty.xyz", lambda p: p.write_text(""), "empty"),
+    ("comments.xyz", lambda p: p.write_text("# nothing here\n"), "no points"),
+    ("short.txt", lambda p: p.write_text("1 2 3\n4 5\n"), "fewer than 3 columns"),
+    ("words.txt", lambda p: p.write_text("1 2 3\n4 five 6\n"), "not a number"),
+    ("truncated.ply", lambda p: p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 100\n"
+                                               b"property float x\nproperty float y\nproperty float z\n"
+                                               b"end_header\n" + b"\0" * 40), "PLY"),
+    ("binary.xyz", lambda p: p.write_bytes(bytes(range(256)) * 4), "unrecognised"),
+])
+def test_bad_inputs_get_one_line_and_exit_2(tmp_path, plumbing_model, name, make, fragment):
+    path = tmp_path / name
+    make(path)
+    assert_clean_error(run_vpr("clean", path, "-o", tmp_path / ("out" + path.suffix), "--model", plumbing_model),
+                       fragment)
+    assert not (tmp_path / ("out" + path.suffix)).exists()
+
+
+def test_bad_options_are_refused(tmp_path):
+    scan = tmp_path / "scan.npy"
+    np.save(scan, np.ones((10, 3)))
+    result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--origin", "1,2")
+    assert result.returncode == 2 and "--origin must be three numbers" in result.stderr
+    result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--threshold", "1.5")
+    assert result.returncode == 2 and "--threshold" in result.stderr
+    assert_clean_error(run_vpr("clean", scan, "-o", scan), "overwrite the input")
+
+
+def test_clean_npy_writes_labels_scores_and_report(tmp_path, plumbing_model):
+    points, _ = mirror_room()
+    scan = tmp_path / "room.npy"
+    np.save(scan, points.astype(np.float32))
+    before = scan.read_bytes()
+    out, labels, scores, report = (tmp_path / n for n in ("clean.npy", "labels.npy", "scores.npy", "r.json"))
+    result = run_vpr("clean", scan, "-o", out, "--labels-out", labels, "--scores-out", scores,
+                     "--report", report, "--model", plumbing_model, "--threshold", "0.5")
+    assert result.returncode == 0, result.stderr
+    labels, scores, cleaned = np.load(labels), np.load(scores), np.load(out)
+    assert labels.dtype == np.uint8 and labels.shape == (len(points),)
+    assert scores.dtype == np.float32 and scores.shape == (len(points),)
+    assert np.array_equal(labels, (scores >= 0.5).astype(np.uint8))
+    assert np.array_equal(cleaned, points.astype(np.float32)[labels == 0])  # kept points, input order
+    info = json.loads(report.read_text())
+    assert info["points_in"] == len(points) and info["points_removed"] == int(labels.sum())
+    assert info["model"]["name"] == "untrained-plumbing-fixture" and len(info["model"]["sha256"]) == 64
+    assert info["threshold"] == 0.5 and {"projection", "inference", "unprojection"} <= set(info["seconds"])
+    assert scan.read_bytes() == before  # the original is never modified
+
+
+def test_origin_moves_the_scan_into_the_sensor_frame(tmp_path, plumbing_model):
+    points, _ = mirror_room()
+    shifted = points + np.array([1000.0, -500.0, 20.0])
+    a, b = tmp_path / "a.npy", tmp_path / "b.npy"
+    np.save(a, points)
+    np.save(b, shifted)
+    for src, extra in ((a, []), (b, ["--origin", "1000,-500,20"])):
+        assert run_vpr("clean", src, "-o", tmp_path / f"o_{src.name}", "--scores-out",
+                       tmp_path / f"s_{src.name}", "--model", plumbing_model, *extra).returncode == 0
+    assert np.allclose(np.load(tmp_path / "s_a.npy"), np.load(tmp_path / "s_b.npy"), atol=1e-4)
+
+
+def test_text_and_ply_keep_their_extra_columns(tmp_path, plumbing_model):
+    points, _ = mirror_room()
+    points = points[:3000]
+    intensity = np.arange(len(points)) % 251
+    text = tmp_path / "scan.xyz"
+    text.write_text("x,y,z,intensity\n" + "".join(f"{x:.4f},{y:.4f},{z:.4f},{i}\n"
+                                                 for (x, y, z), i in zip(points, intensity)))
+    vertex = np.zeros(len(points), dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("intensity", "u2")])
+    vertex["x"], vertex["y"], vertex["z"] = points.T
+    vertex["intensity"] = intensity
+    ply = tmp_path / "scan.ply"
+    PlyData([PlyElement.describe(vertex, "vertex")], comments=["scanner test"]).write(str(ply))
+
+    for src in (text, ply):
+        out, labels = tmp_path / f"clean{src.suffix}", tmp_path / f"labels{src.suffix}.npy"
+        result = run_vpr("clean", src, "-o", out, "--labels-out", labels, "--model", plumbing_model)
+        assert result.returncode == 0, result.stderr
+        keep = np.load(labels) == 0
+        if src is text:
+            lines = out.read_text().splitlines()
+            assert lines[0] == "x,y,z,intensity"
+            assert lines[1:] == text.read_text().splitlines()[1:][: len(lines) - 1] if keep.all() else True
+            kept = np.array([int(line.split(",")[3]) for line in lines[1:]])
+        else:
+            written = PlyData.read(str(out))
+            assert "scanner test" in written.comments and not written.text
+            kept = np.asarray(written["vertex"]["intensity"])
+        assert np.array_equal(kept, intensity[keep])
