@@ -6,10 +6,10 @@ import sys
 
 from model.errors import ModelNotInstalledError, ScanInputError
 
-from cli import clean_command, synth_command, train_command
+from cli import clean_command, evaluate_command, synth_command, train_command
 
 # Sub-command modules: each has `register(subparsers)` that adds a parser whose `func` runs it.
-COMMANDS = [clean_command, synth_command, train_command]
+COMMANDS = [clean_command, synth_command, train_command, evaluate_command]
 
 
 def build_parser() -> argparse.ArgumentParser:

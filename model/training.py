@@ -16,7 +16,8 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
-from model.checkpoint import ModelBundle, save_bundle
+from model.checkpoint import ModelBundle
+from model.evaluation import point_metrics
 from model.config import PipelineConfig
 from model.inference import predict_cells
 from model.loss import masked_bce
@@ -81,20 +82,6 @@ def network_inputs(sample: Sample, flip: bool):
             [batch_csr([k]) for k in keys],
             torch.from_numpy(np.ascontiguousarray(cells))[None],
             torch.from_numpy(np.ascontiguousarray(valid))[None])
-
-
-def point_metrics(labels: np.ndarray, predicted: np.ndarray) -> dict:
-    """Precision, recall, F1 with virtual as the positive class, and the share of real points removed."""
-    labels, predicted = labels.astype(bool), predicted.astype(bool)
-    tp = int((labels & predicted).sum())
-    fp = int((~labels & predicted).sum())
-    fn = int((labels & ~predicted).sum())
-    precision = tp / (tp + fp) if tp + fp else (1.0 if fn == 0 else 0.0)
-    recall = tp / (tp + fn) if tp + fn else 1.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    real = int((~labels).sum())
-    return {"precision": precision, "recall": recall, "f1": f1, "tp": tp, "fp": fp, "fn": fn,
-            "real_removed_share": fp / real if real else 0.0}
 
 
 def validate(network: VirtualPointNet, samples: list[Sample], pipeline: PipelineConfig) -> dict:

@@ -10,17 +10,17 @@ from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 
 
-def mirror_room(seed: int = 0, n_box: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+def mirror_room(seed: int = 0, n_box: int = 4000, n_wall: int = 6000) -> tuple[np.ndarray, np.ndarray]:
     """A room-sized scene: a mirror wall at x = 8, a box beside the scanner and the box's virtual
     copy behind the mirror, plus a floor. Returns points and per-point labels (1 = virtual)."""
     rng = np.random.default_rng(seed)
-    wall = np.column_stack([np.full(6000, 8.0), rng.uniform(-4, 12, 6000), rng.uniform(-2, 4, 6000)])
+    wall = np.column_stack([np.full(n_wall, 8.0), rng.uniform(-4, 12, n_wall), rng.uniform(-2, 4, n_wall)])
     floor = np.column_stack([rng.uniform(-10, 10, 6000), rng.uniform(-10, 10, 6000), np.full(6000, -1.6)])
     box = rng.uniform([2.0, 5.0, -1.5], [4.0, 7.0, 1.5], size=(n_box, 3))
     virtual = box.copy()
     virtual[:, 0] = 16.0 - box[:, 0]
     points = np.concatenate([wall, floor, box, virtual])
-    labels = np.concatenate([np.zeros(6000 + 6000 + n_box), np.ones(n_box)]).astype(np.uint8)
+    labels = np.concatenate([np.zeros(n_wall + 6000 + n_box), np.ones(n_box)]).astype(np.uint8)
     return points, labels
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from model.errors import ScanInputError
+from model.projection import check_points
 from model.scan_io.npy import read_npy, write_npy
 from model.scan_io.ply import read_ply, write_ply
 from model.scan_io.scan import Scan
@@ -21,15 +22,17 @@ FORMATS = {
 def detect_format(path: Path) -> str:
     """The format of a file from its first bytes (an XYZ named .ply is still read as text)."""
     with open(path, "rb") as handle:
-        head = handle.read(64)
+        head = handle.read(4096)
     if not head:
         raise ScanInputError(f"{path.name}: the file is empty")
     if head.startswith(b"\x93NUMPY"):
         return "npy"
-    if head.startswith(b"ply\n") or head.startswith(b"ply\r\n"):
+    if head.split(b"\n", 1)[0].strip() == b"ply":  # some writers put a space or \r after "ply"
         return "ply"
     try:
-        head.decode("utf-8")
+        if b"\0" in head:  # text never holds NUL bytes; binary formats nearly always do
+            raise UnicodeDecodeError("utf-8", head, 0, 1, "NUL byte")
+        head[:-4].decode("utf-8")  # the last bytes may cut a multi-byte character
     except UnicodeDecodeError:
         raise ScanInputError(
             f"{path.name}: unrecognised scan format; supported: NPY, PLY, XYZ/TXT text") from None
@@ -45,6 +48,10 @@ def read_scan(path: Path | str) -> Scan:
     scan = FORMATS[detect_format(path)][0](path)
     if len(scan) == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
+    try:
+        check_points(scan.points)
+    except ScanInputError as error:
+        raise ScanInputError(f"{path.name}: {error}") from None
     return scan
 
 

@@ -5,6 +5,7 @@ elements; faces that used a removed vertex are dropped and the rest re-indexed.
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +15,21 @@ from model.errors import ScanInputError
 from model.scan_io.scan import Scan
 
 
+def _parse(path: Path) -> PlyData:
+    try:
+        return PlyData.read(str(path))
+    except PlyParseError as error:
+        if "after 'ply'" not in str(error):
+            raise
+    # Some writers (PDAL's tests among them) put a space after the "ply" magic, which plyfile
+    # refuses; the rest of such a file is standard, so parse it with the first line normalised.
+    data = path.read_bytes()
+    return PlyData.read(io.BytesIO(b"ply\n" + data.split(b"\n", 1)[1]))
+
+
 def read_ply(path: Path) -> Scan:
     try:
-        ply = PlyData.read(str(path))
+        ply = _parse(path)
     except (PlyParseError, ValueError, EOFError, IndexError, KeyError) as error:
         raise ScanInputError(f"{path.name}: not a readable PLY file ({error})") from error
     if "vertex" not in ply:

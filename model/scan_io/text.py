@@ -5,6 +5,7 @@ number formatting survive; comment lines (#, //) and a non-numeric header line a
 """
 from __future__ import annotations
 
+import io
 import re
 from pathlib import Path
 
@@ -33,16 +34,46 @@ def read_text(path: Path) -> Scan:
         data_rows = data_rows[1:]
     if not data_rows:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    fields = [_SPLIT.split(lines[i].strip()) for i in data_rows]
-    widths = {len(f) for f in fields}
-    if min(widths) < 3:
-        bad = next(n for n, f in zip(data_rows, fields) if len(f) < 3)
-        raise ScanInputError(f"{path.name}: line {bad + 1} has fewer than 3 columns (x y z expected)")
+    xyz, labels = _parse_columns([lines[i] for i in data_rows], path.name, data_rows)
+    return Scan(points=xyz, format="text", source={"lines": lines, "data_rows": np.asarray(data_rows)},
+                labels=labels)
+
+
+def _parse_columns(rows: list[str], name: str, line_numbers: list[int]):
+    """x, y, z (and a 3DRN label column where there is one). numpy's C parser handles the common
+    case of one delimiter and equal rows in a fraction of a second per million points; anything
+    irregular falls back to splitting each line, which also finds the line to blame."""
+    first = rows[0]
+    delimiter = "," if "," in first else ("\t" if "\t" in first else (";" if ";" in first else None))
+    try:
+        table = np.loadtxt(io.StringIO("\n".join(rows)), delimiter=delimiter, dtype=np.float64, ndmin=2)
+        if table.shape[1] >= 3:
+            labels = table[:, 3] if table.shape[1] == 4 else None
+            if labels is not None and not np.all((labels == 0) | (labels == 1)):
+                labels = None
+            return table[:, :3].copy(), None if labels is None else labels.astype(np.uint8)
+    except ValueError:
+        pass
+    fields = [_SPLIT.split(row.strip()) for row in rows]
+    short = next((n for n, f in zip(line_numbers, fields) if len(f) < 3), None)
+    if short is not None:
+        raise ScanInputError(f"{name}: line {short + 1} has fewer than 3 columns (x y z expected)")
     try:
         xyz = np.array([f[:3] for f in fields], dtype=np.float64)
     except ValueError as error:
-        raise ScanInputError(f"{path.name}: a coordinate is not a number ({error})") from error
-    return Scan(points=xyz, format="text", source={"lines": lines, "data_rows": np.asarray(data_rows)})
+        raise ScanInputError(f"{name}: a coordinate is not a number ({error})") from error
+    return xyz, _label_column(fields)
+
+
+def _label_column(fields: list[list[str]]) -> np.ndarray | None:
+    """The 3DRN text layout's 4th column, x y z label, where every row has exactly 0 or 1 there."""
+    if any(len(f) != 4 for f in fields):
+        return None
+    try:
+        column = np.array([f[3] for f in fields], dtype=np.float64)
+    except ValueError:
+        return None
+    return column.astype(np.uint8) if np.all((column == 0) | (column == 1)) else None
 
 
 def write_text(scan: Scan, keep: np.ndarray, path: Path) -> None:

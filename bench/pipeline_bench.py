@@ -1,0 +1,102 @@
+"""Seconds per stage of the method on these CPUs, from 1M to 10M points.
+
+    .venv/bin/python -m bench.pipeline_bench [--model PATH] [--sizes 1,10] [--skip-process]
+
+Stages timed in-process: projection (the Layer-Wise Nearest Point Map), normals, paths and
+features, one inference, unprojection. Then `vpr clean` as a whole process (start-up, reading and
+writing included), with its peak RSS. The scans are ray-traced street scans (0.15 degree step,
+about 1.3M points); larger sizes repeat the scan with millimetre jitter, as a denser scanner would.
+Prints a markdown table; docs/PERFORMANCE.md keeps the latest one.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from model.checkpoint import ModelBundle, load_bundle
+from model.clean import clean_points, set_cpu_threads
+from model.config import PipelineConfig
+from model.network import NetworkConfig, VirtualPointNet
+from model.synth import ScannerParams, generate_scan
+
+
+def street_points(millions: float, seed: int = 4242) -> np.ndarray:
+    base = generate_scan("street", seed, ScannerParams(step_deg=0.15), randomize_scanner=False).points
+    base = base.astype(np.float64)
+    reps = max(1, int(np.ceil(millions * 1e6 / len(base))))
+    rng = np.random.default_rng(seed)
+    tiles = [base] + [base + rng.normal(scale=0.003, size=base.shape) for _ in range(reps - 1)]
+    return np.concatenate(tiles)[: int(millions * 1e6)]
+
+
+def untrained_bundle(height: int, width: int) -> ModelBundle:
+    """Timing only: inference cost does not depend on the weights' values."""
+    network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
+    return ModelBundle("timing-only", PipelineConfig(height=height, width=width), network)
+
+
+def stage_row(label: str, points: np.ndarray, bundle: ModelBundle, repeats: int = 2) -> str:
+    best: dict[str, float] = {}
+    for _ in range(repeats):
+        result = clean_points(points, bundle)
+        for stage, seconds in result.seconds.items():
+            best[stage] = min(best.get(stage, np.inf), seconds)
+    total = sum(best.values())
+    cells = " | ".join(f"{best[s]:.2f}" for s in ("projection", "normals", "paths_and_features",
+                                                  "inference", "unprojection"))
+    return f"| {label} | {len(points) / 1e6:.1f}M | {cells} | {total:.2f} |"
+
+
+def process_row(points: np.ndarray, model: Path | None) -> str:
+    with tempfile.TemporaryDirectory() as tmp:
+        scan = Path(tmp) / "scan.npy"
+        np.save(scan, points.astype(np.float32))
+        command = [sys.executable, "-m", "cli.main", "clean", str(scan), "-o", str(Path(tmp) / "out.npy"), "-q"]
+        if model:
+            command += ["--model", str(model)]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        start = time.perf_counter()
+        subprocess.run(command, check=True)
+        seconds = time.perf_counter() - start
+        peak_mb = max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, before) / 1024
+    return f"| `vpr clean` whole process | {len(points) / 1e6:.1f}M | {seconds:.2f} s | {peak_mb:.0f} MB |"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--model", type=Path, help="model for the whole-process runs (default: installed)")
+    parser.add_argument("--sizes", default="1,10", help="millions of points")
+    parser.add_argument("--skip-process", action="store_true")
+    args = parser.parse_args()
+    set_cpu_threads()
+    sizes = [float(s) for s in args.sizes.split(",")]
+    clouds = {size: street_points(size) for size in sizes}
+    print(f"torch threads: {torch.get_num_threads()}, cores: {os.cpu_count()}\n")
+    print("| pipeline | points | projection | normals (PCA) | paths + features | inference | unprojection | total |")
+    print("|---|---|---|---|---|---|---|---|")
+    installed = load_bundle(args.model) if not args.skip_process else None
+    bundles = [("cpu preset, 256 x 512", untrained_bundle(256, 512)),
+               ("cpu preset, 512 x 1024", untrained_bundle(512, 1024))]
+    if installed is not None:
+        bundles.insert(0, (f"{installed.name}, {installed.pipeline.height} x {installed.pipeline.width}, "
+                           f"{installed.pipeline.unprojection}", installed))
+    for label, bundle in bundles:
+        for size, points in clouds.items():
+            print(stage_row(label, points, bundle), flush=True)
+    if not args.skip_process:
+        print("\n| run | points | wall time | peak RSS |\n|---|---|---|---|")
+        for size, points in clouds.items():
+            print(process_row(points, args.model), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,90 @@
+"""`vpr evaluate`: precision, recall and F1 of a method on labelled scans, per scan and pooled."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from model.errors import ScanInputError
+
+MODEL_METHODS = ("model", "eq5", "nearest_sampled", "refined", "ceiling_eq5", "ceiling_nearest_sampled")
+BASELINES = ("symmetry", "statistical", "radius")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("evaluate", help="score a method on labelled scans",
+                                   description="Point-level precision / recall / F1 (virtual = positive) on "
+                                               "labelled scans: 3DRN .npy or .txt (N x 4: x y z label), or PLY "
+                                               "with a label/virtual property.")
+    parser.add_argument("inputs", nargs="+", type=Path, help="labelled scan files or directories of them")
+    parser.add_argument("--method", default="model", help=f"comma-separated, of {', '.join(MODEL_METHODS + BASELINES)}")
+    parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
+    parser.add_argument("--threshold", type=float, help="default: the model's (0.5)")
+    parser.add_argument("--json", type=Path, help="write all figures here")
+    parser.add_argument("--pr-curve", type=Path, help="PNG of precision against recall over thresholds")
+    parser.set_defaults(func=run)
+
+
+def scan_files(inputs: list[Path]) -> list[Path]:
+    files: list[Path] = []
+    for item in inputs:
+        if item.is_dir():
+            files += sorted(p for p in item.iterdir() if p.suffix in (".npy", ".txt", ".ply", ".xyz")
+                            and not p.name.endswith(".intensity.npy"))
+        else:
+            files.append(item)
+    if not files:
+        raise ScanInputError("no labelled scan files found in the inputs")
+    return files
+
+
+def run(args: argparse.Namespace) -> int:
+    from model.evaluation import plot_pr_curves, point_metrics, pr_curve
+    from model.method_scores import method_scores
+    from model.scan_io import read_scan
+
+    methods = [m.strip() for m in args.method.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in MODEL_METHODS + BASELINES]
+    if unknown:
+        raise ScanInputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(MODEL_METHODS + BASELINES)}")
+    bundle = None
+    if any(m in MODEL_METHODS for m in methods):
+        from model.checkpoint import load_bundle
+        from model.clean import set_cpu_threads
+
+        set_cpu_threads()
+        bundle = load_bundle(args.model)
+    threshold = args.threshold if args.threshold is not None else (bundle.pipeline.threshold if bundle else 0.5)
+
+    per_scan: dict[str, dict] = {m: {} for m in methods}
+    pooled_labels, pooled_scores = [], {m: [] for m in methods}
+    for path in scan_files(args.inputs):
+        scan = read_scan(path)
+        if scan.labels is None:
+            raise ScanInputError(f"{path.name}: no label column or property (1 = virtual) to evaluate against")
+        pooled_labels.append(scan.labels)
+        scores = method_scores(scan.points, scan.labels, methods, bundle)
+        for method in methods:
+            per_scan[method][path.name] = point_metrics(scan.labels, scores[method] >= threshold)
+            pooled_scores[method].append(scores[method])
+        print(f"{path.name}: " + ", ".join(f"{m} F1 {per_scan[m][path.name]['f1']:.3f}" for m in methods),
+              file=sys.stderr, flush=True)
+
+    labels = np.concatenate(pooled_labels)
+    result = {"threshold": threshold, "model": None if bundle is None else {"name": bundle.name, "sha256": bundle.sha256},
+              "pooled": {}, "per_scan": per_scan, "pr_curve": {}}
+    for method in methods:
+        scores = np.concatenate(pooled_scores[method])
+        result["pooled"][method] = point_metrics(labels, scores >= threshold)
+        result["pr_curve"][method] = pr_curve(labels, scores)
+    print(f"{'method':<26}{'precision':>10}{'recall':>10}{'F1':>8}{'real removed':>14}")
+    for method, m in result["pooled"].items():
+        print(f"{method:<26}{m['precision']:>10.3f}{m['recall']:>10.3f}{m['f1']:>8.3f}{100 * m['real_removed_share']:>13.2f}%")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1))
+    if args.pr_curve:
+        plot_pr_curves(result["pr_curve"], args.pr_curve)
+    return 0

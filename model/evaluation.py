@@ -1,0 +1,63 @@
+"""Point-level evaluation: precision, recall, F1 (virtual = positive), the share of real points
+removed, and precision-recall curves over thresholds (the paper's Fig. 5)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def point_metrics(labels: np.ndarray, predicted: np.ndarray) -> dict:
+    """Counts and rates of one prediction; a scan with no virtual point has recall 1 by convention
+    and precision 1 when nothing was removed."""
+    labels, predicted = labels.astype(bool), predicted.astype(bool)
+    tp = int((labels & predicted).sum())
+    fp = int((~labels & predicted).sum())
+    fn = int((labels & ~predicted).sum())
+    precision = tp / (tp + fp) if tp + fp else (1.0 if fn == 0 else 0.0)
+    recall = tp / (tp + fn) if tp + fn else 1.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    real = int((~labels).sum())
+    return {"points": int(labels.size), "virtual": int(labels.sum()), "removed": int(predicted.sum()),
+            "precision": precision, "recall": recall, "f1": f1, "tp": tp, "fp": fp, "fn": fn,
+            "real_removed_share": fp / real if real else 0.0}
+
+
+def pr_curve(labels: np.ndarray, scores: np.ndarray, thresholds: np.ndarray | None = None) -> list[dict]:
+    """Precision and recall at each threshold (score >= t is virtual), from one sort of the scores."""
+    thresholds = np.linspace(0.05, 0.95, 19) if thresholds is None else np.asarray(thresholds)
+    labels = labels.astype(bool)
+    order = np.argsort(-scores, kind="stable")
+    sorted_scores, sorted_labels = scores[order], labels[order]
+    tp_cum = np.concatenate([[0], np.cumsum(sorted_labels)])
+    positives = int(labels.sum())
+    curve = []
+    for t in thresholds:
+        removed = int(np.searchsorted(-sorted_scores, -t, side="right"))
+        tp = int(tp_cum[removed])
+        precision = tp / removed if removed else 1.0
+        recall = tp / positives if positives else 1.0
+        f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+        curve.append({"threshold": float(t), "precision": precision, "recall": recall, "f1": f1})
+    return curve
+
+
+def plot_pr_curves(curves: dict[str, list[dict]], path: Path, title: str = "Virtual point removal") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 4.5), dpi=120)
+    for name, curve in curves.items():
+        ax.plot([p["recall"] for p in curve], [p["precision"] for p in curve], marker=".", label=name)
+    ax.set_xlabel("recall")
+    ax.set_ylabel("precision")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

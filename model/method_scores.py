@@ -1,0 +1,39 @@
+"""One score per point (probability of being virtual) from any of the methods we evaluate."""
+from __future__ import annotations
+
+import numpy as np
+
+from model.checkpoint import ModelBundle
+
+
+def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
+                  bundle: ModelBundle | None) -> dict[str, np.ndarray]:
+    """Scores of every method on one scan; the model runs once for all its unprojection rules.
+    `labels` are used only by the ceilings (perfect cell labels, unprojected)."""
+    from model.baselines.outlier_filters import radius_scores, statistical_scores
+    from model.baselines.symmetry import symmetry_scores
+
+    out: dict[str, np.ndarray] = {}
+    model_methods = [m for m in methods if m in ("model", "eq5", "nearest_sampled", "refined")
+                     or m.startswith("ceiling_")]
+    if model_methods:
+        from model.inference import predict_cells, score_points
+        from model.prepare import prepare
+        from model.unprojection import cell_labels_from_points, unproject_eq5, unproject_nearest_sampled
+
+        prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+        prob, cell_feats = None, None
+        for method in model_methods:
+            if method.startswith("ceiling_"):
+                cells = cell_labels_from_points(prepared.layer_map, labels)
+                rule = unproject_eq5 if method == "ceiling_eq5" else unproject_nearest_sampled
+                out[method] = rule(prepared.layer_map, cells)
+                continue
+            if prob is None:
+                prob, cell_feats = predict_cells(bundle, prepared)
+            out[method] = score_points(bundle, prepared, prob, cell_feats, None if method == "model" else method)
+    baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}
+    for method in methods:
+        if method in baselines:
+            out[method] = baselines[method](points)
+    return out

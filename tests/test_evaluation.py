@@ -1,0 +1,63 @@
+"""Metrics, PR curves, the baselines and `vpr evaluate` on labelled files."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from model.baselines.symmetry import symmetry_scores
+from model.evaluation import point_metrics, pr_curve
+from tests.conftest import mirror_room
+
+
+def test_point_metrics_by_hand():
+    labels = np.array([1, 1, 1, 0, 0, 0, 0, 0])
+    predicted = np.array([1, 1, 0, 1, 0, 0, 0, 0])
+    m = point_metrics(labels, predicted)
+    assert (m["tp"], m["fp"], m["fn"]) == (2, 1, 1)
+    assert m["precision"] == pytest.approx(2 / 3) and m["recall"] == pytest.approx(2 / 3)
+    assert m["f1"] == pytest.approx(2 / 3) and m["real_removed_share"] == pytest.approx(1 / 5)
+    clean = point_metrics(np.zeros(5), np.zeros(5))
+    assert clean["precision"] == 1.0 and clean["recall"] == 1.0 and clean["real_removed_share"] == 0.0
+
+
+def test_pr_curve_matches_thresholding():
+    rng = np.random.default_rng(0)
+    labels = rng.random(2000) < 0.2
+    scores = np.clip(labels * 0.4 + rng.random(2000) * 0.6, 0, 1)
+    for point in pr_curve(labels, scores, np.array([0.2, 0.5, 0.8])):
+        direct = point_metrics(labels, scores >= point["threshold"])
+        assert point["precision"] == pytest.approx(direct["precision"])
+        assert point["recall"] == pytest.approx(direct["recall"])
+
+
+def test_symmetry_baseline_finds_the_mirrored_box():
+    # A glass wall dense enough that most rays to the virtual box also return from the glass.
+    points, labels = mirror_room(n_box=6000, n_wall=80000)
+    m = point_metrics(labels, symmetry_scores(points) > 0.5)
+    # Real floor seen through the glass mirrors onto real floor: the symmetry trap costs precision.
+    assert m["recall"] > 0.8 and m["precision"] > 0.6, m
+
+
+def test_symmetry_baseline_removes_nothing_without_reflection():
+    points, labels = mirror_room()
+    real_only = points[labels == 0]
+    assert symmetry_scores(real_only).sum() == 0
+
+
+def test_vpr_evaluate_on_text_and_npy(tmp_path):
+    points, labels = mirror_room()
+    npy = tmp_path / "room.npy"
+    np.save(npy, np.column_stack([points, labels]).astype(np.float32))
+    txt = tmp_path / "room.txt"
+    np.savetxt(txt, np.column_stack([points, labels]), fmt="%.4f %.4f %.4f %d")
+    out = tmp_path / "eval.json"
+    result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", str(npy), str(txt),
+                             "--method", "symmetry", "--json", str(out), "--pr-curve", str(tmp_path / "pr.png")],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(out.read_text())
+    assert set(figures["per_scan"]["symmetry"]) == {"room.npy", "room.txt"}
+    assert figures["pooled"]["symmetry"]["points"] == 2 * len(points)
+    assert (tmp_path / "pr.png").read_bytes()[:4] == b"\x89PNG"
