@@ -21,6 +21,7 @@ def register(subparsers) -> None:
     parser.add_argument("--refine-steps", type=int, default=1500)
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
     parser.add_argument("--name", default="vpr-cpu")
+    parser.add_argument("--init", type=Path, help="start from this model file's network weights")
     parser.set_defaults(func=run)
 
 
@@ -39,8 +40,8 @@ def run(args: argparse.Namespace) -> int:
     from model.clean import set_cpu_threads
     from model.config import PipelineConfig
     from model.network import NetworkConfig, VirtualPointNet
-    from model.training import (TrainConfig, evaluate_bundle, prepare_sample, train_network,
-                                train_refinement)
+    from model.training import (TrainConfig, evaluate_bundle, network_sample, prepare_sample,
+                                train_network, train_refinement)
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
@@ -53,14 +54,20 @@ def run(args: argparse.Namespace) -> int:
     pipeline.check_grid(net_config.path_levels[-1])
     config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps)
     log("preparing scans")
-    train = [prepare_sample(p, pipeline, net_config.path_levels) for p in _scans(args.train)]
+    train_paths = _scans(args.train)
+    train = [network_sample(prepare_sample(p, pipeline, net_config.path_levels)) for p in train_paths]
     val = [prepare_sample(p, pipeline, net_config.path_levels) for p in _scans(args.val)] if args.val else []
     log(f"{len(train)} training and {len(val)} validation scans prepared in {time.perf_counter() - started:.0f} s")
     network = VirtualPointNet(net_config)
+    if args.init:
+        from model.checkpoint import load_bundle
+
+        network.load_state_dict(load_bundle(args.init).network.state_dict())
+        log(f"network initialised from {args.init}")
     checkpoint = args.checkpoint or args.output.with_suffix(".ckpt")
     history = train_network(network, train, val, pipeline, config, checkpoint, log)
     log("training the refinement head")
-    head = train_refinement(network, train, pipeline, config, log)
+    head = train_refinement(network, train_paths, pipeline, config, log)
     bundle = ModelBundle(args.name, pipeline.model_copy(update={"unprojection": "refined"}), network, head)
     bundle.metadata = {"train_scans": [s.name for s in train], "val_scans": [s.name for s in val],
                        "steps": config.steps, "history": history, "train_config": config.model_dump(),

@@ -11,6 +11,9 @@ from model.unprojection import (
     scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
 
 
+REFINE_CHUNK = 1 << 20
+
+
 @torch.inference_mode()
 def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarray, np.ndarray]:
     """(prob (L, H, W), last tokens (T, H, W, C)) for one scan."""
@@ -37,7 +40,12 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         if bundle.refinement is None:
             raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
         layers = sorted_point_layers(layer_map)
-        feats = point_features(layer_map, layers, prob, cell_feats)
-        logits = bundle.refinement(torch.from_numpy(feats))
-        return scatter_to_input(layer_map, torch.sigmoid(logits).numpy())
+        sorted_scores = np.empty(layers.pixel.size, dtype=np.float32)
+        # In chunks: the point features are ~50 floats a point, 2 GB for a 10M-point scan at once.
+        for start in range(0, layers.pixel.size, REFINE_CHUNK):
+            part = layers.slice(start, start + REFINE_CHUNK)
+            feats = point_features(layer_map, part, prob, cell_feats)
+            sorted_scores[start:start + REFINE_CHUNK] = torch.sigmoid(
+                bundle.refinement(torch.from_numpy(feats))).numpy()
+        return scatter_to_input(layer_map, sorted_scores)
     raise ValueError(f"unknown unprojection rule {rule!r}")

@@ -187,17 +187,22 @@ def layerwise_nearest_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, widt
     layer_end = np.searchsorted(ref_dists, upper, side="right")
     layer_count = layer_end - first_layer
 
-    num_layers = ref_dists.size
     cells_point = np.repeat(np.arange(srng.size), layer_count)
     run_start = np.cumsum(layer_count) - layer_count
     cells_layer = first_layer[cells_point] + (np.arange(cells_point.size) - run_start[cells_point])
     flat_cell = cells_layer * (height * width) + spix[cells_point]
+    return _assemble(projection, ref_dists, order, spix, srng, flat_cell, cells_point, first_layer, layer_count)
 
-    ranges = np.zeros(num_layers * height * width, dtype=np.float32)
-    index = np.full(num_layers * height * width, -1, dtype=np.int64)
-    ranges[flat_cell] = srng[cells_point]
-    index[flat_cell] = order[cells_point]
-    shape = (num_layers, height, width)
+
+def _assemble(projection, ref_dists, order, spix, srng, flat_cell, cell_point, first_layer, layer_count) -> LayerMap:
+    """The LayerMap whose cell `flat_cell[k]` (layer * H * W + pixel) samples sorted point
+    `cell_point[k]`."""
+    height, width = projection.height, projection.width
+    shape = (ref_dists.size, height, width)
+    ranges = np.zeros(ref_dists.size * height * width, dtype=np.float32)
+    index = np.full(ref_dists.size * height * width, -1, dtype=np.int64)
+    ranges[flat_cell] = srng[cell_point]
+    index[flat_cell] = order[cell_point]
     t_min, t_max, count = _pixel_statistics(spix, srng, height, width)
     return LayerMap(ranges=ranges.reshape(shape), index=index.reshape(shape),
                     valid=index.reshape(shape) >= 0, t_min=t_min, t_max=t_max, count=count,
@@ -231,19 +236,9 @@ def interval_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, width: int = 
     chosen = cand[best[first]]
     chosen_cell = cell_sorted[first]
 
-    num_layers = ref_dists.size
-    ranges = np.zeros(num_layers * height * width, dtype=np.float32)
-    index = np.full(num_layers * height * width, -1, dtype=np.int64)
-    ranges[chosen_cell] = srng[chosen]
-    index[chosen_cell] = order[chosen]
-    shape = (num_layers, height, width)
-    t_min, t_max, count = _pixel_statistics(spix, srng, height, width)
     # Layer ownership in sorted order, for the unprojection rules: a point "owns" its bin's layer
     # only where it was the one chosen there.
     first_layer = np.where(inside, bin_of, 0)
     layer_count = np.zeros(srng.size, dtype=np.int64)
     layer_count[chosen] = 1
-    return LayerMap(ranges=ranges.reshape(shape), index=index.reshape(shape),
-                    valid=index.reshape(shape) >= 0, t_min=t_min, t_max=t_max, count=count,
-                    ref_dists=ref_dists, projection=projection, order=order,
-                    first_layer=first_layer, layer_count=layer_count)
+    return _assemble(projection, ref_dists, order, spix, srng, chosen_cell, chosen, first_layer, layer_count)

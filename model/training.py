@@ -57,10 +57,26 @@ def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return array[:, :3].astype(np.float64), (array[:, 3] > 0.5).astype(np.uint8)
 
 
+@dataclass
+class NetworkSample:
+    """Only what a training step reads: a tenth of a full Sample's memory, so hundreds fit."""
+
+    name: str
+    features: np.ndarray  # (L, F, H, W)
+    cells: np.ndarray     # (L, H, W) cell labels
+    valid: np.ndarray     # (L, H, W)
+    keys: list[PathKeys]
+
+
 def prepare_sample(path: Path, pipeline: PipelineConfig, levels: list[int]) -> Sample:
     points, labels = load_labelled(path)
     prepared = prepare(points, pipeline, levels)
     return Sample(path.stem, prepared, points, labels, cell_labels_from_points(prepared.layer_map, labels))
+
+
+def network_sample(sample: Sample) -> NetworkSample:
+    p = sample.prepared
+    return NetworkSample(sample.name, p.features, sample.cells, p.layer_map.valid, p.keys)
 
 
 def _flip_keys(keys: PathKeys) -> PathKeys:
@@ -72,9 +88,8 @@ def _flip_keys(keys: PathKeys) -> PathKeys:
     return PathKeys(row=row[order], col=col[order], height=keys.height, width=w)
 
 
-def network_inputs(sample: Sample, flip: bool):
-    features, cells, valid = sample.prepared.features, sample.cells, sample.prepared.layer_map.valid
-    keys = sample.prepared.keys
+def network_inputs(sample: NetworkSample, flip: bool):
+    features, cells, valid, keys = sample.features, sample.cells, sample.valid, sample.keys
     if flip:
         features, cells, valid = features[..., ::-1], cells[..., ::-1], valid[..., ::-1]
         keys = [_flip_keys(k) for k in keys]
@@ -98,7 +113,7 @@ def validate(network: VirtualPointNet, samples: list[Sample], pipeline: Pipeline
     return point_metrics(np.concatenate(labels), np.concatenate(predicted))
 
 
-def train_network(network: VirtualPointNet, train: list[Sample], val: list[Sample], pipeline: PipelineConfig,
+def train_network(network: VirtualPointNet, train: list[NetworkSample], val: list[Sample], pipeline: PipelineConfig,
                   config: TrainConfig, checkpoint: Path, log: Callable[[str], None] = print) -> list[dict]:
     """AdamW on masked BCE, one scan per step; resumes from `checkpoint` if it exists."""
     optimizer = torch.optim.AdamW(network.parameters(), lr=config.lr, betas=config.betas,
@@ -139,13 +154,14 @@ def train_network(network: VirtualPointNet, train: list[Sample], val: list[Sampl
     return history
 
 
-def refinement_data(network: VirtualPointNet, samples: list[Sample], pipeline: PipelineConfig,
+def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: PipelineConfig,
                     points_per_scan: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """Point features and labels from the frozen network; every virtual point of a scan is kept and
-    real points are subsampled to `points_per_scan` in all."""
+    real points are subsampled to `points_per_scan` in all. Scans are prepared one at a time."""
     bundle = ModelBundle("refinement", pipeline, network).eval()
     feats, labels = [], []
-    for sample in samples:
+    for path in paths:
+        sample = prepare_sample(path, pipeline, network.config.path_levels)
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         layer_map = sample.prepared.layer_map
         layers = sorted_point_layers(layer_map)
@@ -162,7 +178,7 @@ def refinement_data(network: VirtualPointNet, samples: list[Sample], pipeline: P
     return torch.from_numpy(np.concatenate(feats)), torch.from_numpy(np.concatenate(labels).astype(np.float32))
 
 
-def train_refinement(network: VirtualPointNet, train: list[Sample], pipeline: PipelineConfig,
+def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: PipelineConfig,
                      config: TrainConfig, log: Callable[[str], None] = print) -> RefinementHead:
     rng = np.random.default_rng(config.seed + 1)
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng)

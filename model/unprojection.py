@@ -39,6 +39,10 @@ class SortedPointLayers:
     above: np.ndarray        # (M,) the layer sampling the nearest return behind (L: none)
     eq5: np.ndarray          # (M,) Eq. 5 layer
 
+    def slice(self, start: int, stop: int) -> "SortedPointLayers":
+        """The same fields for sorted points start:stop (views, no copies)."""
+        return SortedPointLayers(**{name: getattr(self, name)[start:stop] for name in self.__dataclass_fields__})
+
 
 def sorted_point_layers(layer_map: LayerMap) -> SortedPointLayers:
     order = layer_map.order

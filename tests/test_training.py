@@ -1,0 +1,64 @@
+"""Training: flips that keep the geometry, learning on a small scene, checkpoints that resume."""
+import numpy as np
+import torch
+
+from model.config import PipelineConfig
+from model.network import NetworkConfig, VirtualPointNet
+from model.prepare import prepare
+from model.training import (NetworkSample, Sample, TrainConfig, _flip_keys, network_inputs,
+                            train_network)
+from model.unprojection import cell_labels_from_points
+from tests.conftest import mirror_room
+
+PIPELINE = PipelineConfig(height=64, width=128, normals="gradient")
+LEVELS = NetworkConfig.preset("cpu").path_levels
+
+
+def small_sample(seed=0, flip_y=False) -> Sample:
+    points, labels = mirror_room(seed)
+    if flip_y:
+        points = points * np.array([1.0, -1.0, 1.0])
+    prepared = prepare(points, PIPELINE, LEVELS)
+    return Sample("room", prepared, points, labels, cell_labels_from_points(prepared.layer_map, labels))
+
+
+def as_network_sample(sample: Sample) -> NetworkSample:
+    return NetworkSample(sample.name, sample.prepared.features, sample.cells,
+                         sample.prepared.layer_map.valid, sample.prepared.keys)
+
+
+def test_a_flipped_map_is_the_map_of_the_mirrored_cloud():
+    direct, mirrored = small_sample(), small_sample(flip_y=True)
+    assert np.array_equal(direct.prepared.layer_map.valid[..., ::-1], mirrored.prepared.layer_map.valid)
+    assert np.allclose(direct.prepared.features[..., ::-1], mirrored.prepared.features, atol=1e-4)
+    # The keys of the flipped map are those of the mirrored cloud on every level, up to the few
+    # pairs whose sample sits within rounding of a pixel border.
+    for keys, keys_mirrored in zip(direct.prepared.keys, mirrored.prepared.keys):
+        flipped = _flip_keys(keys)
+        a = set(zip(flipped.row.tolist(), flipped.col.tolist()))
+        b = set(zip(keys_mirrored.row.tolist(), keys_mirrored.col.tolist()))
+        assert len(a ^ b) <= 0.02 * max(len(a), 1), (len(a), len(b), len(a ^ b))
+
+
+def test_network_inputs_flip_features_labels_and_keys_together():
+    sample = as_network_sample(small_sample())
+    features, paths, cells, valid = network_inputs(sample, flip=True)
+    assert torch.equal(cells[0], torch.from_numpy(np.ascontiguousarray(sample.cells[..., ::-1])))
+    assert torch.equal(valid[0], torch.from_numpy(np.ascontiguousarray(sample.valid[..., ::-1])))
+    assert paths[0].num_edges == sample.keys[0].row.size
+
+
+def test_training_lowers_the_loss_and_resumes(tmp_path):
+    torch.manual_seed(0)
+    sample = as_network_sample(small_sample())
+    network = VirtualPointNet(NetworkConfig.preset("cpu"))
+    config = TrainConfig(steps=40, lr=3e-3, validate_every=10, checkpoint_every=10, flip_probability=0.5)
+    checkpoint = tmp_path / "state.ckpt"
+    history = train_network(network, [sample], [], PIPELINE, config, checkpoint, log=lambda m: None)
+    assert history[-1]["loss"] < 0.7 * history[0]["loss"], history
+    messages = []
+    resumed = VirtualPointNet(NetworkConfig.preset("cpu"))
+    more = train_network(resumed, [sample], [], PIPELINE, config.model_copy(update={"steps": 50}),
+                         checkpoint, log=messages.append)
+    assert messages[0] == "resumed from step 40"
+    assert [h["step"] for h in more] == [10, 20, 30, 40, 50]
