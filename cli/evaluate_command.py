@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cli.inputs import labelled_files
 from model.errors import ScanInputError
 
 MODEL_METHODS = ("model", "eq5", "nearest_sampled", "refined", "ceiling_eq5", "ceiling_nearest_sampled")
@@ -29,13 +30,7 @@ def register(subparsers) -> None:
 
 
 def scan_files(inputs: list[Path]) -> list[Path]:
-    files: list[Path] = []
-    for item in inputs:
-        if item.is_dir():
-            files += sorted(p for p in item.iterdir() if p.suffix in (".npy", ".txt", ".ply", ".xyz")
-                            and not p.name.endswith(".intensity.npy"))
-        else:
-            files.append(item)
+    files = labelled_files(inputs)
     if not files:
         raise ScanInputError("no labelled scan files found in the inputs")
     return files

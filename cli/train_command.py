@@ -1,80 +1,100 @@
-"""`vpr train`: train the network, then the refinement head, on labelled scans (3DRN .npy)."""
+"""`vpr train` (a model from scratch) and `vpr finetune` (adapt a model to a firm's own labelled scans).
+
+Both train the network on cell labels, then the refinement head on point labels, and validate."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from pathlib import Path
 
+from cli.inputs import labelled_files
+from model.errors import ScanInputError
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("train", help="train a model on labelled scans (3DRN layout .npy)")
-    parser.add_argument("--train", type=Path, required=True, help="directory of training scans (*.npy, N x 4)")
-    parser.add_argument("--val", type=Path, help="directory of validation scans")
+    train = subparsers.add_parser("train", help="train a model on labelled scans",
+                                  description="Train the network and the refinement head on labelled scans "
+                                              "(3DRN layout .npy/.txt N x 4, or PLY with a label property).")
+    _common(train)
+    train.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
+    train.add_argument("--height", type=int, default=128, help="ERP rows (default 128)")
+    train.add_argument("--width", type=int, default=256, help="ERP columns (default 256)")
+    train.add_argument("--normals", default="gradient", choices=["pca", "gradient"])
+    train.add_argument("--init", type=Path, help="start from this model file's network weights")
+    train.add_argument("--steps", type=int, default=2000)
+    train.add_argument("--name", default="vpr-cpu")
+    train.set_defaults(func=run_train)
+
+    finetune = subparsers.add_parser("finetune", help="adapt a trained model to your labelled scans",
+                                     description="Continue training a model (its preset and map settings "
+                                                 "are kept) on your own labelled scans.")
+    _common(finetune)
+    finetune.add_argument("--model", type=Path, help="model to adapt (default: the installed model)")
+    finetune.add_argument("--steps", type=int, default=500)
+    finetune.add_argument("--lr", type=float, default=5e-5, help="learning rate (default 5e-5, half the pre-training's)")
+    finetune.add_argument("--name", help="name of the adapted model (default: BASE-finetuned)")
+    finetune.set_defaults(func=run_finetune)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--train", type=Path, nargs="+", required=True, help="labelled scans or directories")
+    parser.add_argument("--val", type=Path, nargs="+", help="validation scans or directories")
+    parser.add_argument("--refine", type=Path, nargs="+",
+                        help="scans for the refinement head (default: --train). Scans the network never saw "
+                             "are better: on its own training scans the network is over-confident and the "
+                             "head learns to trust it")
     parser.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
-    parser.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
-    parser.add_argument("--height", type=int, default=128)
-    parser.add_argument("--width", type=int, default=256)
-    parser.add_argument("--normals", default="gradient", choices=["pca", "gradient"])
-    parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--refine-steps", type=int, default=1500)
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
-    parser.add_argument("--name", default="vpr-cpu")
-    parser.add_argument("--init", type=Path, help="start from this model file's network weights")
-    parser.set_defaults(func=run)
 
 
-def _scans(directory: Path) -> list[Path]:
-    paths = sorted(p for p in directory.glob("*.npy") if not p.name.endswith(".intensity.npy"))
-    if not paths:
-        from model.errors import ScanInputError
-        raise ScanInputError(f"no labelled scans (*.npy, N x 4) in {directory}")
-    return paths
+def _fit(args, pipeline, network, config, name: str) -> int:
+    from model.checkpoint import save_bundle
+    from model.training import fit
 
-
-def run(args: argparse.Namespace) -> int:
-    import torch
-
-    from model.checkpoint import ModelBundle, save_bundle
-    from model.clean import set_cpu_threads
-    from model.config import PipelineConfig
-    from model.network import NetworkConfig, VirtualPointNet
-    from model.training import (TrainConfig, evaluate_bundle, network_sample, prepare_sample,
-                                train_network, train_refinement)
+    train = labelled_files(args.train)
+    if not train:
+        raise ScanInputError("no labelled scans in --train")
+    refine = labelled_files(args.refine) or train
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
-    set_cpu_threads()
-    torch.manual_seed(0)
-    started = time.perf_counter()
-    net_config = NetworkConfig.preset(args.preset)
-    pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals)
-    pipeline.check_grid(net_config.path_levels[-1])
-    config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps)
-    log("preparing scans")
-    train_paths = _scans(args.train)
-    train = [network_sample(prepare_sample(p, pipeline, net_config.path_levels)) for p in train_paths]
-    val = [prepare_sample(p, pipeline, net_config.path_levels) for p in _scans(args.val)] if args.val else []
-    log(f"{len(train)} training and {len(val)} validation scans prepared in {time.perf_counter() - started:.0f} s")
-    network = VirtualPointNet(net_config)
-    if args.init:
-        from model.checkpoint import load_bundle
-
-        network.load_state_dict(load_bundle(args.init).network.state_dict())
-        log(f"network initialised from {args.init}")
-    checkpoint = args.checkpoint or args.output.with_suffix(".ckpt")
-    history = train_network(network, train, val, pipeline, config, checkpoint, log)
-    log("training the refinement head")
-    head = train_refinement(network, train_paths, pipeline, config, log)
-    bundle = ModelBundle(args.name, pipeline.model_copy(update={"unprojection": "refined"}), network, head)
-    bundle.metadata = {"train_scans": [s.name for s in train], "val_scans": [s.name for s in val],
-                       "steps": config.steps, "history": history, "train_config": config.model_dump(),
-                       "seconds": time.perf_counter() - started}
-    if val:
-        bundle.metadata["validation"] = evaluate_bundle(bundle.eval(), val)
-        log(json.dumps(bundle.metadata["validation"], indent=1))
+    bundle = fit(train, labelled_files(args.val), refine, pipeline, network, config,
+                 args.checkpoint or args.output.with_suffix(".ckpt"), name, log)
     digest = save_bundle(bundle, args.output)
     log(f"wrote {args.output} (sha256 {digest[:12]})")
     return 0
+
+
+def run_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from model.checkpoint import load_bundle
+    from model.clean import set_cpu_threads
+    from model.config import PipelineConfig
+    from model.network import NetworkConfig, VirtualPointNet
+    from model.training import TrainConfig
+
+    set_cpu_threads()
+    torch.manual_seed(0)
+    network = VirtualPointNet(NetworkConfig.preset(args.preset))
+    if args.init:
+        network.load_state_dict(load_bundle(args.init).network.state_dict())
+    pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals)
+    config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps)
+    return _fit(args, pipeline, network, config, args.name)
+
+
+def run_finetune(args: argparse.Namespace) -> int:
+    import torch
+
+    from model.checkpoint import load_bundle
+    from model.clean import set_cpu_threads
+    from model.training import TrainConfig
+
+    set_cpu_threads()
+    torch.manual_seed(0)
+    base = load_bundle(args.model)
+    base.network.train()
+    config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps)
+    return _fit(args, base.pipeline, base.network, config, args.name or f"{base.name}-finetuned")

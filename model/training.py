@@ -46,15 +46,20 @@ class TrainConfig(BaseModel):
 class Sample:
     name: str
     prepared: PreparedMap
-    points: np.ndarray   # sensor frame
     labels: np.ndarray   # (N,) uint8 per point
     cells: np.ndarray    # (L, H, W) float32 cell labels
 
 
 def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """A scan in the 3DRN layout: N x 4 float32 (x, y, z, label)."""
-    array = np.load(path)
-    return array[:, :3].astype(np.float64), (array[:, 3] > 0.5).astype(np.uint8)
+    """Points and per-point labels (1 = virtual) of a labelled scan: the 3DRN layout (.npy or text,
+    N x 4: x, y, z, label) or a PLY with a label/virtual property."""
+    from model.errors import ScanInputError
+    from model.scan_io import read_scan
+
+    scan = read_scan(path)
+    if scan.labels is None:
+        raise ScanInputError(f"{path.name}: no label column or property (1 = virtual) to train on")
+    return scan.points, scan.labels
 
 
 @dataclass
@@ -71,7 +76,7 @@ class NetworkSample:
 def prepare_sample(path: Path, pipeline: PipelineConfig, levels: list[int]) -> Sample:
     points, labels = load_labelled(path)
     prepared = prepare(points, pipeline, levels)
-    return Sample(path.stem, prepared, points, labels, cell_labels_from_points(prepared.layer_map, labels))
+    return Sample(path.stem, prepared, labels, cell_labels_from_points(prepared.layer_map, labels))
 
 
 def network_sample(sample: Sample) -> NetworkSample:
@@ -194,7 +199,7 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
         loss.backward()
         optimizer.step()
         if (step + 1) % 500 == 0:
-            log(json.dumps({"refine_step": step + 1, "loss": float(loss)}))
+            log(json.dumps({"refine_step": step + 1, "loss": loss.item()}))
     return head.eval()
 
 
@@ -221,3 +226,30 @@ def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=("eq5", "n
     for rule, predicted in ceiling.items():
         results[f"ceiling_{rule}"] = point_metrics(labels, np.concatenate(predicted))
     return results
+
+
+def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path], pipeline: PipelineConfig,
+        network: VirtualPointNet, config: TrainConfig, checkpoint: Path, name: str,
+        log: Callable[[str], None] = print) -> ModelBundle:
+    """The whole recipe: prepare scans, train the network, then the refinement head, then validate."""
+    started = time.perf_counter()
+    levels = network.config.path_levels
+    pipeline.check_grid(levels[-1])
+    log("preparing scans")
+    train = [network_sample(prepare_sample(p, pipeline, levels)) for p in train_paths]
+    val = [prepare_sample(p, pipeline, levels) for p in val_paths]
+    log(f"{len(train)} training and {len(val)} validation scans prepared in {time.perf_counter() - started:.0f} s")
+    history = train_network(network, train, val, pipeline, config, checkpoint, log)
+    del train
+    log("training the refinement head")
+    head = train_refinement(network, refine_paths, pipeline, config, log)
+    bundle = ModelBundle(name, pipeline.model_copy(update={"unprojection": "refined"}), network, head).eval()
+    bundle.metadata = {"train_scans": [p.stem for p in train_paths], "val_scans": [p.stem for p in val_paths],
+                       "refine_scans": [p.stem for p in refine_paths], "steps": config.steps,
+                       "history": history, "train_config": config.model_dump()}
+    if val:
+        bundle.metadata["validation"] = evaluate_bundle(bundle, val)
+        log(json.dumps({rule: {k: round(m[k], 4) for k in ("precision", "recall", "f1")}
+                        for rule, m in bundle.metadata["validation"].items()}))
+    bundle.metadata["seconds"] = time.perf_counter() - started
+    return bundle

@@ -5,8 +5,7 @@ import torch
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import prepare
-from model.training import (NetworkSample, Sample, TrainConfig, _flip_keys, network_inputs,
-                            train_network)
+from model.training import Sample, TrainConfig, _flip_keys, network_inputs, network_sample, train_network
 from model.unprojection import cell_labels_from_points
 from tests.conftest import mirror_room
 
@@ -19,12 +18,7 @@ def small_sample(seed=0, flip_y=False) -> Sample:
     if flip_y:
         points = points * np.array([1.0, -1.0, 1.0])
     prepared = prepare(points, PIPELINE, LEVELS)
-    return Sample("room", prepared, points, labels, cell_labels_from_points(prepared.layer_map, labels))
-
-
-def as_network_sample(sample: Sample) -> NetworkSample:
-    return NetworkSample(sample.name, sample.prepared.features, sample.cells,
-                         sample.prepared.layer_map.valid, sample.prepared.keys)
+    return Sample("room", prepared, labels, cell_labels_from_points(prepared.layer_map, labels))
 
 
 def test_a_flipped_map_is_the_map_of_the_mirrored_cloud():
@@ -41,7 +35,7 @@ def test_a_flipped_map_is_the_map_of_the_mirrored_cloud():
 
 
 def test_network_inputs_flip_features_labels_and_keys_together():
-    sample = as_network_sample(small_sample())
+    sample = network_sample(small_sample())
     features, paths, cells, valid = network_inputs(sample, flip=True)
     assert torch.equal(cells[0], torch.from_numpy(np.ascontiguousarray(sample.cells[..., ::-1])))
     assert torch.equal(valid[0], torch.from_numpy(np.ascontiguousarray(sample.valid[..., ::-1])))
@@ -50,7 +44,7 @@ def test_network_inputs_flip_features_labels_and_keys_together():
 
 def test_training_lowers_the_loss_and_resumes(tmp_path):
     torch.manual_seed(0)
-    sample = as_network_sample(small_sample())
+    sample = network_sample(small_sample())
     network = VirtualPointNet(NetworkConfig.preset("cpu"))
     config = TrainConfig(steps=40, lr=3e-3, validate_every=10, checkpoint_every=10, flip_probability=0.5)
     checkpoint = tmp_path / "state.ckpt"
