@@ -27,7 +27,8 @@ def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
 
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
                    cell_features: np.ndarray | None = None) -> np.ndarray:
-    """(M, GEOMETRY_FEATURES + C) float32 features for the kept points, in the map's sorted order.
+    """(M, GEOMETRY_FEATURES + C) float32 features for the kept points, in the map's sorted order
+    (a transposed view of a feature-major array).
 
     `prob` is (L, H, W); `cell_features` (T, H, W, C) the network's last tokens (T = L / layer
     group: a point reads the token of its nearest sampled layer), or None.
@@ -69,12 +70,18 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
         columns += [ok.astype(np.float32),
                     ok * flat_prob[layers.eq5, nb],
                     ok * _clip_gap(flat_rng[layers.eq5, nb] - rng)]
-    feats = np.stack(columns, axis=1).astype(np.float32)
+    extra = 0 if cell_features is None else cell_features.shape[-1]
+    # Filled feature-major (each column a contiguous row) and handed over transposed: stacking
+    # 40-odd columns point-major is a strided copy that cost more than computing them.
+    feats = np.empty((len(columns) + extra, pix.size), dtype=np.float32)
+    for row, column in enumerate(columns):
+        feats[row] = column
     if cell_features is not None:
         num_tokens = cell_features.shape[0]
         flat_cells = cell_features.reshape(num_tokens, h * w, -1)
         token = layers.nearest // (num_layers // num_tokens)
-        feats = np.concatenate([feats, flat_cells[token, pix].astype(np.float32)], axis=1)
+        feats[len(columns):] = flat_cells[token, pix].T
+    feats = feats.T
     return feats
 
 
