@@ -4,7 +4,7 @@ PIP     := .venv/bin/pip
 STAMP   := .venv/.installed
 DEB_LIBS := libusb-1.0-0 libgomp1
 
-.PHONY: setup test demo bench clean-venv
+.PHONY: setup test demo bench retrain-model clean-venv
 
 setup: $(STAMP)
 
@@ -26,6 +26,10 @@ demo: setup
 
 bench: setup
 	$(PY) -m bench.run_all
+
+# The shipped model, from nothing (about 1.5 h on 2 cores; resumable): docs/MODEL_CARD.md
+retrain-model: setup
+	bash scripts/retrain_default_model.sh
 
 clean-venv:
 	rm -rf .venv

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Retrains the shipped default model (model/weights/default.pt) from nothing, as docs/MODEL_CARD.md
+# describes: ray-traced data, a first network on 48 scans, a second stage on 240 scans started from
+# it, the refinement head on 48 scans the network never saw. About 1.5 h on 2 CPU cores.
+# Resumable: run it again after an interruption and each stage continues from its checkpoint.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VPR=.venv/bin/vpr
+DATA=${DATA:-data}
+RUNS=${RUNS:-runs}
+mkdir -p "$RUNS"
+kinds=street,office,plaza,plant_room,symmetric,no_reflector
+$VPR synth -o "$DATA/train" --kinds $kinds --count 8 --seed 0      # seeds 0-7: stage 1
+$VPR synth -o "$DATA/train2" --kinds $kinds --count 40 --seed 0    # seeds 0-39: stage 2
+$VPR synth -o "$DATA/refine" --kinds $kinds --count 8 --seed 40    # seeds 40-47: refinement head
+$VPR synth -o "$DATA/val" --kinds $kinds --count 2 --seed 500      # validation
+$VPR synth -o "$DATA/test" --kinds $kinds --count 4 --seed 1000    # held-out test (docs/RESULTS.md)
+[ -f "$RUNS/cpu_v1.pt" ] || $VPR train --train "$DATA/train" --val "$DATA/val" -o "$RUNS/cpu_v1.pt" \
+    --steps 3000 --refine-steps 1500 --name vpr-cpu
+$VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" -o "$RUNS/cpu_v2.pt" \
+    --init "$RUNS/cpu_v1.pt" --steps 3000 --refine-steps 3000 --name vpr-cpu-v2
+cp "$RUNS/cpu_v2.pt" model/weights/default.pt
