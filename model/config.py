@@ -18,6 +18,9 @@ class PipelineConfig(BaseModel):
     paths: PathConfig = PathConfig()
     unprojection: Literal["eq5", "nearest_sampled", "refined"] = "nearest_sampled"
     threshold: float = Field(0.5, ge=0.0, le=1.0)
+    # Robustness ablations of the paper's Table 2b only; both 0 in every shipped model.
+    normal_noise_deg: float = Field(0.0, ge=0.0, description="tilt every normal by U[0, this] degrees")
+    normal_outliers: float = Field(0.0, ge=0.0, le=1.0, description="share of normals tilted 30-50 degrees")
 
     @property
     def ref_dists(self):

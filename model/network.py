@@ -158,14 +158,18 @@ class WindowAttention(nn.Module):
         q, k, v = self.qkv(x).chunk(3, dim=-1)
         return F.scaled_dot_product_attention(q, k, v)
 
+    # "global" attends over the whole grid only where it is small enough (the paper's ViT row runs
+    # at low resolution); finer levels fall back to horizontal + vertical windows.
+    GLOBAL_MAX_PIXELS = 4096
+
     def forward(self, x: torch.Tensor, csr: PathCSR | None = None) -> torch.Tensor:
         b, l, h, w, c = x.shape
-        if self.kind == "global":
+        if self.kind == "global" and h * w <= self.GLOBAL_MAX_PIXELS:
             return self.proj(self._attend(x.reshape(b * l, h * w, c)).reshape(b, l, h, w, c))
         win = min(self.window, w)
         rows = x.reshape(b * l * h, w // win, win, c).reshape(-1, win, c)
         out = self._attend(rows).reshape(b, l, h, w, c)
-        if self.kind == "hv_window":
+        if self.kind in ("hv_window", "global"):
             win_v = min(self.window, h)
             cols = x.permute(0, 1, 3, 2, 4).reshape(-1, win_v, c)
             out = out + self._attend(cols).reshape(b, l, w, h, c).permute(0, 1, 3, 2, 4)

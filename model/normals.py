@@ -126,3 +126,21 @@ def estimate_normals(surface: FirstSurface, method: str = "pca") -> np.ndarray:
     if method == "gradient":
         return gradient_normals(surface)
     raise ValueError(f"unknown normal method {method!r}; choose one of {NORMAL_METHODS}")
+
+
+def perturb_normals(normals: np.ndarray, max_noise_deg: float, outlier_share: float,
+                    rng: np.random.Generator) -> np.ndarray:
+    """The paper's robustness study: tilt each normal by an angle uniform in [0, max_noise_deg]
+    about a random perpendicular axis, and a share of them by 30-50 degrees (outliers)."""
+    flat = normals.reshape(-1, 3).copy()
+    present = np.linalg.norm(flat, axis=1) > 0
+    angle = np.radians(rng.uniform(0.0, max_noise_deg, flat.shape[0]))
+    outlier = rng.random(flat.shape[0]) < outlier_share
+    angle[outlier] = np.radians(rng.uniform(30.0, 50.0, int(outlier.sum())))
+    helper = rng.normal(size=flat.shape)
+    axis = np.cross(flat, helper)
+    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+    # Rodrigues' rotation about an axis perpendicular to n: n cos(a) + (axis x n) sin(a).
+    tilted = flat * np.cos(angle)[:, None] + np.cross(axis, flat) * np.sin(angle)[:, None]
+    flat[present] = tilted[present]
+    return flat.reshape(normals.shape)

@@ -9,7 +9,7 @@ import torch
 
 from model.config import PipelineConfig
 from model.features import cell_features
-from model.normals import FirstSurface, estimate_normals, first_surface
+from model.normals import FirstSurface, estimate_normals, first_surface, perturb_normals
 from model.path_attention import PathCSR
 from model.projection import LayerMap, interval_map, layerwise_nearest_map
 from model.ray_paths import PathKeys, path_keys_per_level, sample_paths
@@ -41,6 +41,10 @@ def prepare(points: np.ndarray, config: PipelineConfig, levels: list[int],
     t1 = clock()
     surface = first_surface(layer_map, points)
     normals = estimate_normals(surface, config.normals)
+    if config.normal_noise_deg or config.normal_outliers:
+        seed = int(np.abs(points[:16]).sum() * 1000) % (2**32)  # repeatable per scan
+        normals = perturb_normals(normals, config.normal_noise_deg, config.normal_outliers,
+                                  np.random.default_rng(seed))
     t2 = clock()
     features = cell_features(layer_map, normals, surface.points)
     samples = sample_paths(layer_map, surface, normals, points, config.paths)

@@ -1,5 +1,6 @@
 """Eqs. 3-4: reflected directions, and the real counterpart of a virtual point among the path keys."""
 import numpy as np
+import pytest
 
 from model.normals import estimate_normals, first_surface
 from model.projection import erp_pixels, layerwise_nearest_map
@@ -93,3 +94,16 @@ def test_paths_cross_the_azimuth_seam():
     keys = path_keys(samples)
     cols = keys.col % 128
     assert cols.min() == 0 and cols.max() == 127
+
+
+def test_perturbed_normals_tilt_by_the_asked_angles():
+    from model.normals import perturb_normals
+
+    rng = np.random.default_rng(0)
+    normals = np.tile(np.array([0.0, 0.0, 1.0]), (2000, 1))
+    tilted = perturb_normals(normals, 9.0, 0.0, rng)
+    angle = np.degrees(np.arccos(np.clip(tilted[:, 2], -1, 1)))
+    assert np.allclose(np.linalg.norm(tilted, axis=1), 1.0)
+    assert angle.max() <= 9.0 + 1e-6 and angle.mean() == pytest.approx(4.5, abs=0.5)
+    outliers = np.degrees(np.arccos(np.clip(perturb_normals(normals, 0.0, 0.2, rng)[:, 2], -1, 1)))
+    assert np.mean(outliers >= 30) == pytest.approx(0.2, abs=0.03) and outliers.max() <= 50 + 1e-6
