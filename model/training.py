@@ -228,6 +228,21 @@ def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=("eq5", "n
     return results
 
 
+def calibrate_threshold(bundle: ModelBundle, val: list[Sample]) -> tuple[float, dict]:
+    """The threshold in [0.3, 0.9] with the best pooled validation F1 for the bundle's own rule."""
+    from model.evaluation import pr_curve
+    from model.inference import score_points
+
+    labels, scores = [], []
+    for sample in val:
+        prob, cell_feats = predict_cells(bundle, sample.prepared)
+        labels.append(sample.labels)
+        scores.append(score_points(bundle, sample.prepared, prob, cell_feats))
+    curve = pr_curve(np.concatenate(labels), np.concatenate(scores), np.round(np.arange(0.3, 0.91, 0.05), 2))
+    best = max(curve, key=lambda point: point["f1"])
+    return best["threshold"], best
+
+
 def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path], pipeline: PipelineConfig,
         network: VirtualPointNet, config: TrainConfig, checkpoint: Path, name: str,
         log: Callable[[str], None] = print) -> ModelBundle:
@@ -248,6 +263,10 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
                        "refine_scans": [p.stem for p in refine_paths], "steps": config.steps,
                        "history": history, "train_config": config.model_dump()}
     if val:
+        threshold, best = calibrate_threshold(bundle, val)
+        bundle.pipeline = bundle.pipeline.model_copy(update={"threshold": threshold})
+        bundle.metadata["threshold_calibration"] = best
+        log(f"threshold {threshold:.2f} (validation F1 {best['f1']:.4f})")
         bundle.metadata["validation"] = evaluate_bundle(bundle, val)
         log(json.dumps({rule: {k: round(m[k], 4) for k in ("precision", "recall", "f1")}
                         for rule, m in bundle.metadata["validation"].items()}))
