@@ -2,7 +2,7 @@
 
     .venv/bin/python -m bench.pipeline_bench [--model PATH] [--sizes 1,10] [--skip-process]
 
-Stages timed in-process: projection (the Layer-Wise Nearest Point Map), normals, paths and
+Stages timed in-process (best of two runs): projection (the Layer-Wise Nearest Point Map), normals, paths and
 features, one inference, unprojection. Then `vpr clean` as a whole process (start-up, reading and
 writing included), with its peak RSS. The scans are ray-traced street scans (0.15 degree step,
 about 1.3M points); larger sizes repeat the scan with millimetre jitter, as a denser scanner would.
@@ -11,8 +11,8 @@ Prints a markdown table; docs/PERFORMANCE.md keeps the latest one.
 from __future__ import annotations
 
 import argparse
+import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -60,14 +60,16 @@ def process_row(points: np.ndarray, model: Path | None) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         scan = Path(tmp) / "scan.npy"
         np.save(scan, points.astype(np.float32))
-        command = [sys.executable, "-m", "cli.main", "clean", str(scan), "-o", str(Path(tmp) / "out.npy"), "-q"]
+        report = Path(tmp) / "report.json"
+        command = [sys.executable, "-m", "cli.main", "clean", str(scan), "-o", str(Path(tmp) / "out.npy"), "-q",
+                   "--report", str(report)]
         if model:
             command += ["--model", str(model)]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
         start = time.perf_counter()
         subprocess.run(command, check=True)
         seconds = time.perf_counter() - start
-        peak_mb = max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, before) / 1024
+        # The process's own high-water mark: a fork of this (large) process would count ours too.
+        peak_mb = json.loads(report.read_text())["peak_memory_mb"]
     return f"| `vpr clean` whole process | {len(points) / 1e6:.1f}M | {seconds:.2f} s | {peak_mb:.0f} MB |"
 
 
@@ -81,7 +83,7 @@ def main() -> None:
     sizes = [float(s) for s in args.sizes.split(",")]
     clouds = {size: street_points(size) for size in sizes}
     print(f"torch threads: {torch.get_num_threads()}, cores: {os.cpu_count()}\n")
-    print("| pipeline | points | projection | normals (PCA) | paths + features | inference | unprojection | total |")
+    print("| pipeline | points | projection | normals | paths + features | inference | unprojection | total |")
     print("|---|---|---|---|---|---|---|---|")
     installed = load_bundle(args.model) if not args.skip_process else None
     bundles = [("cpu preset, 256 x 512", untrained_bundle(256, 512)),
@@ -92,6 +94,7 @@ def main() -> None:
     for label, bundle in bundles:
         for size, points in clouds.items():
             print(stage_row(label, points, bundle), flush=True)
+    del bundles
     if not args.skip_process:
         print("\n| run | points | wall time | peak RSS |\n|---|---|---|---|")
         for size, points in clouds.items():

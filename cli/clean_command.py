@@ -62,6 +62,18 @@ class Progress:
             print(f"[{time.perf_counter() - self.start:6.1f} s] {message}", file=sys.stderr, flush=True)
 
 
+def peak_memory_mb() -> float | None:
+    """This process's resident-memory high-water mark (VmHWM; Linux only, else None)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     say = Progress(args.quiet)
@@ -100,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
             "model": {"name": bundle.name, "sha256": bundle.sha256},
             "seconds": {"read": read_seconds, **result.seconds, "write": write_seconds,
                         "total": time.perf_counter() - started},
+            "peak_memory_mb": peak_memory_mb(),
         }
         args.report.write_text(json.dumps(report, indent=2))
     return 0

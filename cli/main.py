@@ -2,27 +2,35 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 from model.errors import ModelNotInstalledError, ScanInputError
 
-from cli import clean_command, evaluate_command, synth_command, train_command
+# Sub-command -> module with `register(subparsers)`. Only the module of the command being run is
+# imported: `vpr synth` pulls in Open3D (about a second), which `vpr clean` must not pay for.
+COMMANDS = {
+    "clean": "cli.clean_command",
+    "synth": "cli.synth_command",
+    "train": "cli.train_command",
+    "finetune": "cli.train_command",
+    "evaluate": "cli.evaluate_command",
+}
 
-# Sub-command modules: each has `register(subparsers)` that adds a parser whose `func` runs it.
-COMMANDS = [clean_command, synth_command, train_command, evaluate_command]
 
-
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vpr", description="Remove reflection-induced virtual points from terrestrial LiDAR scans.")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for module in COMMANDS:
-        module.register(subparsers)
+    modules = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
+    for module in modules:
+        importlib.import_module(module).register(subparsers)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv[0] if argv else None).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (ScanInputError, ModelNotInstalledError, FileNotFoundError, IsADirectoryError) as error:

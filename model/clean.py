@@ -31,7 +31,11 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
                  threshold: float | None = None, progress: Callable[[str], None] | None = None) -> CleanResult:
     """Scores and labels every point of a scan whose sensor stood at `origin`."""
     points = check_points(points)
-    local = points.astype(np.float64, copy=False) - np.asarray(origin, dtype=np.float64)
+    origin = np.asarray(origin, dtype=np.float64)
+    # Subtracting a zero origin would copy the whole cloud (240 MB at 10M points) for nothing.
+    local = points.astype(np.float64, copy=False)
+    if origin.any():
+        local = local - origin
     threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
     timings: dict[str, float] = {}
     say = progress or (lambda message: None)

@@ -70,10 +70,17 @@ def scatter_to_input(layer_map: LayerMap, sorted_values: np.ndarray) -> np.ndarr
 
 
 def unproject_eq5(layer_map: LayerMap, prob: np.ndarray) -> np.ndarray:
-    """The paper's Eq. 5: the probability of layer argmin_i | ||p|| - d_i | at the point's pixel."""
-    layers = sorted_point_layers(layer_map)
-    flat = prob.reshape(layer_map.num_layers, -1)
-    return scatter_to_input(layer_map, flat[layers.eq5, layers.pixel])
+    """The paper's Eq. 5: the probability of layer argmin_i | ||p|| - d_i | at the point's pixel.
+
+    Needs only each point's pixel and range, in input order: no sorted bookkeeping (which would
+    cost a dozen arrays of N values on a 10M-point scan)."""
+    projection = layer_map.projection
+    out = np.zeros(projection.kept.size, dtype=np.float32)
+    kept = np.flatnonzero(projection.kept)
+    layers = eq5_layers(projection.ranges[kept], layer_map.ref_dists)
+    pixel = projection.v[kept] * projection.width + projection.u[kept]
+    out[kept] = prob.reshape(layer_map.num_layers, -1)[layers, pixel]
+    return out
 
 
 def own_layer_mean(layer_map: LayerMap, prob: np.ndarray, layers: SortedPointLayers) -> np.ndarray:

@@ -19,4 +19,4 @@ $VPR synth -o "$DATA/test" --kinds $kinds --count 4 --seed 1000    # held-out te
     --steps 3000 --refine-steps 1500 --name vpr-cpu
 $VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" -o "$RUNS/cpu_v2.pt" \
     --init "$RUNS/cpu_v1.pt" --steps 3000 --refine-steps 3000 --name vpr-cpu-v2
-cp "$RUNS/cpu_v2.pt" model/weights/default.pt
+.venv/bin/python scripts/select_default_rule.py   # rule + threshold by validation F1, installs it

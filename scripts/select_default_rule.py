@@ -1,0 +1,23 @@
+"""Install v2 as the default: the rule and threshold with the best validation F1 (measured here)."""
+import glob, json, sys
+from pathlib import Path
+from model.checkpoint import load_bundle, save_bundle, DEFAULT_MODEL
+from model.clean import set_cpu_threads
+from model.training import calibrate_threshold, evaluate_bundle, prepare_sample
+set_cpu_threads()
+b = load_bundle(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/cpu_v2.pt"))
+val = [prepare_sample(Path(p), b.pipeline, b.network.config.path_levels)
+       for p in sorted(glob.glob("data/val/*.npy")) if "intensity" not in p]
+choices = {}
+for rule in ("nearest_sampled", "eq5", "refined"):
+    b.pipeline = b.pipeline.model_copy(update={"unprojection": rule})
+    choices[rule] = calibrate_threshold(b, val)
+    print(rule, choices[rule])
+rule = max(choices, key=lambda r: choices[r][1]["f1"])
+threshold, best = choices[rule]
+b.pipeline = b.pipeline.model_copy(update={"unprojection": rule, "threshold": threshold})
+b.metadata["selection"] = {"rule": rule, "threshold": threshold,
+                           "validation_best": {r: c[1] for r, c in choices.items()}}
+b.metadata["validation"] = evaluate_bundle(b, val)
+print(rule, threshold, json.dumps({k: round(v["f1"], 4) for k, v in b.metadata["validation"].items()}))
+print(save_bundle(b, DEFAULT_MODEL))
