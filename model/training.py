@@ -127,7 +127,7 @@ def train_network(network: VirtualPointNet, train: list[NetworkSample], val: lis
     history: list[dict] = []
     start_step = 0
     if checkpoint.exists():
-        state = torch.load(checkpoint, weights_only=False)
+        state = torch.load(checkpoint, weights_only=True)
         network.load_state_dict(state["network"])
         optimizer.load_state_dict(state["optimizer"])
         start_step, history = state["step"], state["history"]
