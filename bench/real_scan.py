@@ -17,7 +17,9 @@ import numpy as np
 from model.checkpoint import load_bundle
 from model.clean import clean_points, set_cpu_threads
 
-DEFAULT_SCAN = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "real" / "pumpAVisualReferenceImage.e57"
+DEFAULT_SCAN = next((p / "shared/fixtures/real/pumpAVisualReferenceImage.e57" for p in Path(__file__).resolve().parents
+                     if (p / "shared/fixtures/real").is_dir()),
+                    Path("/work/shared/fixtures/real/pumpAVisualReferenceImage.e57"))
 
 
 def read_e57_scan(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,4 +1,5 @@
-"""Shared fixtures: small scans and a model file for exercising the command-line plumbing."""
+"""Shared fixtures: small scans, a model file for the command-line plumbing, the real files."""
+import os
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +9,22 @@ import torch
 from model.checkpoint import ModelBundle, save_bundle
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
+
+
+def real_fixtures_dir() -> Path:
+    """The files other tools wrote (../shared/fixtures/real beside the checkout on these machines).
+
+    VPR_REAL_FIXTURES overrides; otherwise the first `shared/fixtures/real` above the checkout, then
+    the workplace's /work/shared. Missing files are a failure, not a skip: they are part of the suite.
+    """
+    if os.environ.get("VPR_REAL_FIXTURES"):
+        return Path(os.environ["VPR_REAL_FIXTURES"])
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        candidate = parent / "shared" / "fixtures" / "real"
+        if candidate.is_dir():
+            return candidate
+    return Path("/work/shared/fixtures/real")
 
 
 def mirror_room(seed: int = 0, n_box: int = 4000, n_wall: int = 6000) -> tuple[np.ndarray, np.ndarray]:

@@ -8,8 +8,9 @@ from plyfile import PlyData
 
 from model.errors import ScanInputError
 from model.scan_io import detect_format, read_scan, write_scan
+from tests.conftest import real_fixtures_dir
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "real"
+REAL = real_fixtures_dir()
 
 
 @pytest.mark.parametrize("name", ["pdal_simple_binary.ply", "pdal_simple_text.ply", "pdal_text_extradim.ply"])
