@@ -120,17 +120,24 @@ def validate(network: VirtualPointNet, samples: list[Sample], pipeline: Pipeline
 
 def train_network(network: VirtualPointNet, train: list[NetworkSample], val: list[Sample], pipeline: PipelineConfig,
                   config: TrainConfig, checkpoint: Path, log: Callable[[str], None] = print) -> list[dict]:
-    """AdamW on masked BCE, one scan per step; resumes from `checkpoint` if it exists."""
+    """AdamW on masked BCE, one scan per step; resumes from `checkpoint` if it exists.
+
+    With validation scans, the network that is returned is the one with the best validation F1
+    seen at any validation step, not the last: with one scan per step the F1 swings by several
+    points from one validation to the next (0.70-0.77 in the shipped model's training).
+    """
     optimizer = torch.optim.AdamW(network.parameters(), lr=config.lr, betas=config.betas,
                                   weight_decay=config.weight_decay)
     rng = np.random.default_rng(config.seed)
     history: list[dict] = []
     start_step = 0
+    best: dict = {"f1": -1.0, "step": 0, "network": None}
     if checkpoint.exists():
         state = torch.load(checkpoint, weights_only=True)
         network.load_state_dict(state["network"])
         optimizer.load_state_dict(state["optimizer"])
         start_step, history = state["step"], state["history"]
+        best = state.get("best", best)
         rng = np.random.default_rng([config.seed, start_step])
         log(f"resumed from step {start_step}")
     network.train()
@@ -151,11 +158,17 @@ def train_network(network: VirtualPointNet, train: list[NetworkSample], val: lis
             history.append(entry)
             running = []
             log(json.dumps(entry))
+            if "f1" in entry and entry["f1"] > best["f1"]:
+                best = {"f1": entry["f1"], "step": done,
+                        "network": {k: v.detach().clone() for k, v in network.state_dict().items()}}
         if done % config.checkpoint_every == 0 or done == config.steps:
             tmp = checkpoint.with_suffix(".tmp")
             torch.save({"network": network.state_dict(), "optimizer": optimizer.state_dict(),
-                        "step": done, "history": history}, tmp)
+                        "step": done, "history": history, "best": best}, tmp)
             tmp.replace(checkpoint)
+    if best["network"] is not None:
+        network.load_state_dict(best["network"])
+        log(f"keeping the network of step {best['step']} (validation F1 {best['f1']:.4f})")
     return history
 
 

@@ -56,3 +56,17 @@ def test_training_lowers_the_loss_and_resumes(tmp_path):
                          checkpoint, log=messages.append)
     assert messages[0] == "resumed from step 40"
     assert [h["step"] for h in more] == [10, 20, 30, 40, 50]
+
+
+def test_the_best_validated_network_is_kept(tmp_path):
+    torch.manual_seed(0)
+    full = small_sample()
+    config = TrainConfig(steps=30, lr=3e-3, validate_every=10, checkpoint_every=10)
+    network = VirtualPointNet(NetworkConfig.preset("cpu"))
+    messages = []
+    history = train_network(network, [network_sample(full)], [full], PIPELINE, config, tmp_path / "s.ckpt",
+                            log=messages.append)
+    best = max(history, key=lambda entry: entry["f1"])
+    assert messages[-1].startswith(f"keeping the network of step {best['step']}")
+    from model.training import validate
+    assert validate(network, [full], PIPELINE)["f1"] == best["f1"]
