@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     parser.add_argument("--labels-out", type=Path, help="uint8 .npy per input point, input order, 1 = virtual")
     parser.add_argument("--scores-out", type=Path, help="float32 .npy probability of being virtual per point")
     parser.add_argument("--threshold", type=parse_threshold, help="probability at or above which a point is "
-                                                                  "virtual (default: the model's, 0.5)")
+                                                                  "virtual (default: the model's own)")
     parser.add_argument("--origin", type=parse_origin, default=(0.0, 0.0, 0.0),
                         help="sensor position x,y,z in the file's frame (default 0,0,0)")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
