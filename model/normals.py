@@ -31,7 +31,7 @@ def first_surface(layer_map: LayerMap, points: np.ndarray) -> FirstSurface:
     """The nearest return of every pixel, looked up through the map's sorted order."""
     h, w = layer_map.height, layer_map.width
     order = layer_map.order
-    pixel = layer_map.projection.pixel[order]
+    pixel = layer_map.sorted_pixel
     first = np.ones(order.size, dtype=bool)
     first[1:] = pixel[1:] != pixel[:-1]
     image = np.zeros((h * w, 3), dtype=np.float64)

@@ -108,6 +108,7 @@ class LayerMap:
     projection: Projection
     # The points sorted by (pixel, range): the order every per-pixel operation walks.
     order: np.ndarray        # (M,) int64 indices of kept points, sorted
+    sorted_pixel: np.ndarray  # (M,) int64 flat pixel of each sorted point (the sort's own key)
     first_layer: np.ndarray  # (M,) int64 first layer that samples the sorted point (Eq. 2)
     layer_count: np.ndarray  # (M,) int64 how many layers sample it (0: none, the point is hidden)
 
@@ -206,7 +207,7 @@ def _assemble(projection, ref_dists, order, spix, srng, flat_cell, cell_point, f
     t_min, t_max, count = _pixel_statistics(spix, srng, height, width)
     return LayerMap(ranges=ranges.reshape(shape), index=index.reshape(shape),
                     valid=index.reshape(shape) >= 0, t_min=t_min, t_max=t_max, count=count,
-                    ref_dists=ref_dists, projection=projection, order=order,
+                    ref_dists=ref_dists, projection=projection, order=order, sorted_pixel=spix,
                     first_layer=first_layer, layer_count=layer_count)
 
 

@@ -73,7 +73,7 @@ def sample_paths(layer_map: LayerMap, surface: FirstSurface, normals: np.ndarray
 
     if config.return_samples:
         # The distinct returns the layers sampled are the sorted points with layer_count > 0.
-        sorted_pixel = layer_map.projection.pixel[layer_map.order]
+        sorted_pixel = layer_map.sorted_pixel
         chosen = (layer_map.layer_count > 0) & has_path[sorted_pixel]
         owner = sorted_pixel[chosen]
         returns = points[layer_map.order[chosen]]

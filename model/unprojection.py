@@ -47,7 +47,7 @@ class SortedPointLayers:
 def sorted_point_layers(layer_map: LayerMap) -> SortedPointLayers:
     order = layer_map.order
     num_layers = layer_map.num_layers
-    pixel = layer_map.projection.pixel[order]
+    pixel = layer_map.sorted_pixel
     rng = layer_map.projection.ranges[order]
     first, count = layer_map.first_layer, layer_map.layer_count
     below = first - 1

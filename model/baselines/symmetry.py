@@ -38,7 +38,7 @@ def symmetry_scores(points: np.ndarray, config: SymmetryConfig = SymmetryConfig(
     scores = np.zeros(len(points), dtype=np.float32)
     layer_map = layerwise_nearest_map(points, config.grid_height, config.grid_width)
     order = layer_map.order
-    pixel = layer_map.projection.pixel[order]
+    pixel = layer_map.sorted_pixel
     first = np.ones(order.size, dtype=bool)
     first[1:] = pixel[1:] != pixel[:-1]
     span = (layer_map.t_max - layer_map.t_min).reshape(-1)
