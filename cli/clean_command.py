@@ -11,6 +11,8 @@ import numpy as np
 
 from model.errors import ScanInputError
 
+OUTPUT_FORMATS = ("e57", "las", "laz", "ply", "pcd", "ptx", "pts", "xyz", "txt", "text", "npy")
+
 
 def parse_origin(text: str) -> tuple[float, float, float]:
     try:
@@ -33,17 +35,28 @@ def parse_threshold(text: str) -> float:
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("clean", help="remove reflection-induced virtual points from a scan",
-                                   description="Remove reflection-induced virtual points from a scan. "
-                                               "Inputs: NPY (N x 3 or N x 4), PLY, XYZ/TXT.")
+    parser = subparsers.add_parser(
+        "clean", help="remove reflection-induced virtual points from a scan",
+        description="Remove reflection-induced virtual points from a scan. Inputs (recognised from the "
+                    "content): E57 (every scan, with its pose), LAS/LAZ 1.2-1.4, PLY, PCD, PTX (every scan, "
+                    "with its transform), PTS, XYZ/TXT text, NPY (N x 3 or N x 4). Each scan position of a "
+                    "file is cleaned from its own sensor origin.")
     parser.add_argument("input", type=Path)
-    parser.add_argument("-o", "--output", type=Path, required=True, help="cleaned scan, in the input's format")
+    parser.add_argument("-o", "--output", type=Path, required=True,
+                        help="cleaned scan, in the input's format unless --output-format says otherwise")
+    parser.add_argument("--output-format", choices=OUTPUT_FORMATS, default=None,
+                        help="write the cleaned scan in this format instead (x, y, z and the attributes it can hold)")
+    parser.add_argument("--mark", action="store_true",
+                        help="keep every point and mark the virtual ones: LAS classification 7, a `virtual` "
+                             "property in PLY/PCD, field vpr:virtual in E57, a label column in text")
+    parser.add_argument("--virtual-out", type=Path, help="the virtual points alone, as a second scan file")
     parser.add_argument("--labels-out", type=Path, help="uint8 .npy per input point, input order, 1 = virtual")
     parser.add_argument("--scores-out", type=Path, help="float32 .npy probability of being virtual per point")
     parser.add_argument("--threshold", type=parse_threshold, help="probability at or above which a point is "
                                                                   "virtual (default: the model's own)")
-    parser.add_argument("--origin", type=parse_origin, default=(0.0, 0.0, 0.0),
-                        help="sensor position x,y,z in the file's frame (default 0,0,0)")
+    parser.add_argument("--origin", type=parse_origin, default=None,
+                        help="sensor position x,y,z in the file's frame, for files without a pose (E57 and "
+                             "PTX scans carry their own; default 0,0,0, with a warning for georeferenced files)")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
     parser.add_argument("--report", type=Path, help="JSON report: counts, seconds per stage, model, threshold")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
@@ -77,38 +90,52 @@ def peak_memory_mb() -> float | None:
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     say = Progress(args.quiet)
-    if args.output.resolve() == args.input.resolve():
-        raise ScanInputError("the output would overwrite the input scan; choose another -o path")
+    for name, path in (("-o", args.output), ("--virtual-out", args.virtual_out)):
+        if path is not None and path.resolve() == args.input.resolve():
+            raise ScanInputError(f"the {name} file would overwrite the input scan; choose another path")
 
     # Imported here so that `vpr --help` and argument errors answer without loading torch.
     from model.checkpoint import load_bundle
-    from model.clean import clean_points, set_cpu_threads
-    from model.scan_io import read_scan, write_scan
+    from model.clean import clean_scan, set_cpu_threads
+    from model.scan_io import read_scan, resolve_output_format, write_scan
 
     set_cpu_threads()
     bundle = load_bundle(args.model)
     say(f"reading {args.input.name}")
     t0 = time.perf_counter()
     scan = read_scan(args.input)
+    resolve_output_format(args.output_format, scan)  # an unknown choice fails before the long part
     read_seconds = time.perf_counter() - t0
-    say(f"{len(scan):,} points")
-    result = clean_points(scan.points, bundle, args.origin, args.threshold, progress=say)
+    stations = scan.station_list()
+    say(f"{len(scan):,} points" + (f" in {len(stations)} stations" if len(stations) > 1 else ""))
+    result = clean_scan(scan, bundle, args.origin, args.threshold, progress=say)
+    for warning in result.warnings:
+        say(f"warning: {warning}")
     say(f"writing {args.output.name}")
     t1 = time.perf_counter()
-    write_scan(scan, result.labels == 0, args.output)
+    keep = np.ones(len(scan), dtype=bool) if args.mark else result.labels == 0
+    write_scan(scan, keep, args.output, output_format=args.output_format,
+               mark=result.labels if args.mark else None)
+    if args.virtual_out:
+        write_scan(scan, result.labels == 1, args.virtual_out, output_format=args.output_format)
     if args.labels_out:
         np.save(args.labels_out, result.labels)
     if args.scores_out:
         np.save(args.scores_out, result.scores.astype(np.float32))
     write_seconds = time.perf_counter() - t1
-    say(f"removed {result.removed:,} of {len(scan):,} points")
+    say(f"removed {result.removed:,} of {len(scan):,} points" if not args.mark
+        else f"marked {result.removed:,} of {len(scan):,} points as virtual")
     if args.report:
         report = {
             "input": str(args.input), "output": str(args.output), "format": scan.format,
+            "output_format": resolve_output_format(args.output_format, scan), "marked": bool(args.mark),
+            "virtual_out": None if args.virtual_out is None else str(args.virtual_out),
             "points_in": len(scan), "points_removed": result.removed,
-            "points_out": len(scan) - result.removed,
+            "points_out": len(scan) if args.mark else len(scan) - result.removed,
             "points_at_origin_kept": result.dropped_zero_range,
-            "threshold": result.threshold, "origin": list(args.origin),
+            "threshold": result.threshold, "origin": None if args.origin is None else list(args.origin),
+            "stations": result.stations,
+            "warnings": list(scan.info.get("warnings", [])),
             "model": {"name": bundle.name, "sha256": bundle.sha256},
             "seconds": {"read": read_seconds, **result.seconds, "write": write_seconds,
                         "total": time.perf_counter() - started},

@@ -18,8 +18,10 @@ BASELINES = ("symmetry", "statistical", "radius")
 def register(subparsers) -> None:
     parser = subparsers.add_parser("evaluate", help="score a method on labelled scans",
                                    description="Point-level precision / recall / F1 (virtual = positive) on "
-                                               "labelled scans: 3DRN .npy or .txt (N x 4: x y z label), or PLY "
-                                               "with a label/virtual property.")
+                                               "labelled scans: 3DRN .npy or .txt (N x 4: x y z label), PLY or PCD "
+                                               "with a label/virtual property, LAS/LAZ with a label/virtual "
+                                               "extra dimension or classification 7 (what `vpr clean --mark` "
+                                               "writes), E57 with vpr:virtual.")
     parser.add_argument("inputs", nargs="+", type=Path, help="labelled scan files or directories of them")
     parser.add_argument("--method", default="model", help=f"comma-separated, of {', '.join(MODEL_METHODS + BASELINES)}")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
@@ -36,9 +38,26 @@ def scan_files(inputs: list[Path]) -> list[Path]:
     return files
 
 
+def station_scores(scan, methods: list[str], bundle) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Labels and every method's scores of the points some station saw, each station in its own
+    sensor frame (an E57 or PTX with several scans is several projections)."""
+    from model.clean import station_points
+    from model.method_scores import method_scores
+
+    labels, scores = [], {m: [] for m in methods}
+    for station in scan.station_list():
+        if len(station.index) == 0:
+            continue
+        local, _ = station_points(scan, station)
+        station_labels = scan.labels[station.index]
+        labels.append(station_labels)
+        for method, values in method_scores(local, station_labels, methods, bundle).items():
+            scores[method].append(values)
+    return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}
+
+
 def run(args: argparse.Namespace) -> int:
     from model.evaluation import plot_pr_curves, point_metrics, pr_curve
-    from model.method_scores import method_scores
     from model.scan_io import read_scan
 
     methods = [m.strip() for m in args.method.split(",") if m.strip()]
@@ -60,10 +79,10 @@ def run(args: argparse.Namespace) -> int:
         scan = read_scan(path)
         if scan.labels is None:
             raise ScanInputError(f"{path.name}: no label column or property (1 = virtual) to evaluate against")
-        pooled_labels.append(scan.labels)
-        scores = method_scores(scan.points, scan.labels, methods, bundle)
+        labels, scores = station_scores(scan, methods, bundle)
+        pooled_labels.append(labels)
         for method in methods:
-            per_scan[method][path.name] = point_metrics(scan.labels, scores[method] >= threshold)
+            per_scan[method][path.name] = point_metrics(labels, scores[method] >= threshold)
             pooled_scores[method].append(scores[method])
         print(f"{path.name}: " + ", ".join(f"{m} F1 {per_scan[m][path.name]['f1']:.3f}" for m in methods),
               file=sys.stderr, flush=True)

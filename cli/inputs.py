@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-LABELLED_SUFFIXES = (".npy", ".txt", ".xyz", ".ply")
+LABELLED_SUFFIXES = (".npy", ".txt", ".xyz", ".ply", ".las", ".laz", ".pcd", ".e57")
 
 
 def labelled_files(items: list[Path] | None) -> list[Path]:

@@ -21,6 +21,8 @@ class CleanResult:
     threshold: float
     dropped_zero_range: int     # points at the sensor origin: no direction, kept as real
     seconds: dict = field(default_factory=dict)
+    stations: list[dict] = field(default_factory=list)   # per station: name, points, removed, seconds
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def removed(self) -> int:
@@ -53,6 +55,97 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     labels = (scores >= threshold).astype(np.uint8)
     return CleanResult(scores=scores, labels=labels, threshold=threshold,
                        dropped_zero_range=prepared.layer_map.projection.dropped, seconds=timings)
+
+
+# A sensor origin this far from the points' centroid means a georeferenced file whose origin was
+# not given: projecting it from (0, 0, 0) would put the whole scan in a few pixels.
+FAR_FROM_ORIGIN_M = 1000.0
+
+
+def station_points(scan, station, origin=None) -> tuple[np.ndarray, list[str]]:
+    """A station's points in its sensor frame, `(p - t) @ R`; without a known pose, relative to
+    `origin` (the user's), else (0, 0, 0) with a warning where the points are far from it."""
+    warnings: list[str] = []
+    points = scan.points if len(station.index) == len(scan) else scan.points[station.index]
+    if station.pose_known:
+        if np.allclose(station.rotation, np.eye(3)) and not np.any(station.translation):
+            return points, warnings
+        return (points - station.translation) @ station.rotation, warnings
+    if origin is not None and np.any(origin):
+        return points - np.asarray(origin, dtype=np.float64), warnings
+    if origin is None and len(points):
+        distance = float(np.linalg.norm(points.mean(axis=0)))
+        if distance > FAR_FROM_ORIGIN_M:
+            label = f"station {station.name!r}" if station.name else "the scan"
+            warnings.append(f"{label}: the points' centroid is {distance / 1000:.1f} km from (0, 0, 0), "
+                            "the assumed sensor origin (a georeferenced file?); give the sensor position "
+                            "with --origin x,y,z")
+    return points, warnings
+
+
+def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, threshold: float | None = None,
+                  progress: Callable[[str], None] | None = None) -> CleanResult:
+    """Scores and labels of one station's points (in Station.index order), in its sensor frame.
+    The service runs one of these per station (one task each) and joins them with
+    join_station_results."""
+    station = scan.station_list()[station_index]
+    started = time.perf_counter()
+    threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
+    if len(station.index) == 0:
+        result = CleanResult(np.zeros(0, np.float32), np.zeros(0, np.uint8), threshold, 0)
+    else:
+        local, warnings = station_points(scan, station, origin)
+        result = clean_points(local, bundle, threshold=threshold, progress=progress)
+        result.warnings = warnings
+    result.stations = [{"name": station.name or f"station {station_index}", "points": int(len(station.index)),
+                        "removed": result.removed, "pose_known": bool(station.pose_known),
+                        "seconds": time.perf_counter() - started}]
+    return result
+
+
+def join_station_results(scan, results: list[CleanResult]) -> CleanResult:
+    """Per-station results back into the file's point order. Points in no station (invalid
+    returns) get score 0 and label 0: they stay in the file, untouched."""
+    stations = scan.station_list()
+    if len(results) != len(stations):
+        raise ValueError(f"{len(results)} results for {len(stations)} stations")
+    scores = np.zeros(len(scan), dtype=np.float32)
+    labels = np.zeros(len(scan), dtype=np.uint8)
+    seconds: dict[str, float] = {}
+    per_station, warnings = [], []
+    for station, result in zip(stations, results):
+        if len(result.labels) != len(station.index):
+            raise ValueError(f"station {station.name!r}: {len(result.labels)} labels for {len(station.index)} points")
+        scores[station.index] = result.scores
+        labels[station.index] = result.labels
+        for stage, value in result.seconds.items():
+            seconds[stage] = seconds.get(stage, 0.0) + value
+        per_station += result.stations
+        warnings += [w for w in result.warnings if w not in warnings]
+    threshold = results[0].threshold if results else 0.5
+    return CleanResult(scores=scores, labels=labels, threshold=threshold,
+                       dropped_zero_range=sum(r.dropped_zero_range for r in results), seconds=seconds,
+                       stations=per_station, warnings=warnings)
+
+
+def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None = None,
+               progress: Callable[[str], None] | None = None) -> CleanResult:
+    """The method on every station of a scan file, each from its own sensor position; scores and
+    labels in the file's point order. Warnings (a georeferenced file cleaned from (0, 0, 0)) also
+    go to scan.info["warnings"] for the report."""
+    say = progress or (lambda message: None)
+    stations = scan.station_list()
+    results = []
+    for number, station in enumerate(stations):
+        if len(stations) > 1:
+            say(f"station {number + 1} of {len(stations)}: {station.name or number} "
+                f"({len(station.index):,} points)")
+        results.append(clean_station(scan, number, bundle, origin, threshold, progress))
+    result = join_station_results(scan, results)
+    known = scan.info.setdefault("warnings", [])
+    known += [w for w in result.warnings if w not in known]
+    result.warnings = list(known)
+    return result
 
 
 def set_cpu_threads(threads: int | None = None) -> None:

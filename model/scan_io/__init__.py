@@ -1,6 +1,8 @@
 """Reading and writing scans. A `Scan` keeps what its reader found so that the writer can give back
 the same file with only the removed points missing (every other column, property and header kept)."""
-from model.scan_io.formats import FORMATS, detect_format, read_scan, write_scan
-from model.scan_io.scan import Scan
+from model.scan_io.formats import (FORMATS, SUPPORTED, detect_format, probe_scan, read_scan,
+                                   resolve_output_format, seen_index, write_scan)
+from model.scan_io.scan import Scan, Station
 
-__all__ = ["FORMATS", "Scan", "detect_format", "read_scan", "write_scan"]
+__all__ = ["FORMATS", "SUPPORTED", "Scan", "Station", "detect_format", "probe_scan", "read_scan",
+           "resolve_output_format", "seen_index", "write_scan"]

@@ -27,5 +27,34 @@ def read_npy(path: Path) -> Scan:
     return Scan(points=array[:, :3].astype(np.float64), format="npy", source=array, labels=labels)
 
 
-def write_npy(scan: Scan, keep: np.ndarray, path: Path) -> None:
-    np.save(path, scan.source[keep])
+def write_npy(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
+    array = scan.source
+    if mark is not None:
+        if array.shape[1] == 4 and scan.labels is None:
+            raise ScanInputError("--mark cannot be written to this NPY: its 4th column is not a label "
+                                 "column; use --labels-out, or --output-format ply/las")
+        array = np.column_stack([array[:, :3], np.asarray(mark).astype(array.dtype)])
+    np.save(path, array[keep])
+
+
+def write_npy_table(table, path: Path) -> None:
+    """Any scan as NPY: N x 3 float64, N x 4 (3DRN: x, y, z, label) with --mark; other attributes
+    have no place in this layout."""
+    table.dropped += list(table.columns)
+    array = table.points if table.mark is None else np.column_stack([table.points, table.mark])
+    np.save(path, array.astype(np.float64))
+
+
+def probe_npy(path: Path) -> dict:
+    """The header's shape; mapping the file checks that it holds that many values."""
+    try:
+        array = np.load(path, allow_pickle=False, mmap_mode="r")
+    except (ValueError, OSError, EOFError) as error:
+        raise ScanInputError(f"{path.name}: not a readable NPY array ({error})") from error
+    if array.ndim != 2 or array.shape[1] not in (3, 4):
+        raise ScanInputError(f"{path.name}: expected an N x 3 or N x 4 array, got shape {array.shape}")
+    return {"points": int(array.shape[0]), "stations": 1}
+
+
+def columns_npy(scan: Scan) -> dict[str, np.ndarray]:
+    return {}

@@ -8,12 +8,30 @@ import numpy as np
 
 
 @dataclass
+class Station:
+    """One scan position of a file: which of the file's points it recorded and where its sensor
+    stood. A point p of this station is at `(p - translation) @ rotation` in the sensor's frame."""
+    index: np.ndarray                 # (M,) int64 indices into Scan.points
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor -> file frame
+    translation: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sensor origin, file frame
+    name: str = ""
+    pose_known: bool = False          # True where the file gave the pose (E57, PTX)
+
+
+@dataclass
 class Scan:
     points: np.ndarray               # (N, 3) float64 x, y, z in the file's frame
-    format: str                      # the format it was read from ("npy", "text", "ply")
+    format: str                      # the format it was read from ("npy", "text", "ply", ...)
     source: Any = None               # what the writer needs to reproduce the file (format-specific)
     labels: np.ndarray | None = None  # (N,) uint8 ground truth, where the file carries one
     info: dict = field(default_factory=dict)
+    stations: list[Station] = field(default_factory=list)  # empty = one station, all points
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
+
+    def station_list(self) -> list[Station]:
+        """The scan positions; a file without any is one station at the file's origin."""
+        if self.stations:
+            return self.stations
+        return [Station(index=np.arange(len(self), dtype=np.int64))]

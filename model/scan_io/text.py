@@ -30,13 +30,20 @@ def read_text(path: Path) -> Scan:
     lines = text.splitlines()
     data_rows = [i for i, line in enumerate(lines) if not _is_comment(line)]
     # A first line with letters is a column header ("x y z intensity"): kept, not parsed.
+    header_row = None
     if data_rows and re.search(r"[A-DF-Za-df-z]", lines[data_rows[0]]):
-        data_rows = data_rows[1:]
+        header_row, data_rows = data_rows[0], data_rows[1:]
     if not data_rows:
         raise ScanInputError(f"{path.name}: the file holds no points")
     xyz, labels = _parse_columns([lines[i] for i in data_rows], path.name, data_rows)
-    return Scan(points=xyz, format="text", source={"lines": lines, "data_rows": np.asarray(data_rows)},
-                labels=labels)
+    if header_row is not None:  # a column named label/virtual (a --mark output) is the ground truth
+        names = [n.lower() for n in _SPLIT.split(lines[header_row].strip())]
+        column = next((k for k, n in enumerate(names) if n in ("label", "virtual")), None)
+        if column is not None and column >= 3:
+            values = np.array([float(_SPLIT.split(lines[i].strip())[column]) for i in data_rows])
+            labels = (values > 0).astype(np.uint8)
+    return Scan(points=xyz, format="text", labels=labels,
+                source={"lines": lines, "data_rows": np.asarray(data_rows), "header_row": header_row})
 
 
 def _parse_columns(rows: list[str], name: str, line_numbers: list[int]):
@@ -76,10 +83,61 @@ def _label_column(fields: list[list[str]]) -> np.ndarray | None:
     return column.astype(np.uint8) if np.all((column == 0) | (column == 1)) else None
 
 
-def write_text(scan: Scan, keep: np.ndarray, path: Path) -> None:
+def _delimiter(line: str) -> str:
+    return "," if "," in line else ("\t" if "\t" in line else (";" if ";" in line else " "))
+
+
+def write_text(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
+    """The kept lines verbatim; --mark appends a column (1 = virtual), named `virtual` in the
+    header line where the file has one."""
     lines, data_rows = scan.source["lines"], scan.source["data_rows"]
+    header_row = scan.source.get("header_row")
     dropped = set(data_rows[~keep].tolist())
+    suffix = {}
+    if mark is not None:
+        delimiter = _delimiter(lines[data_rows[0]])
+        suffix = {row: f"{delimiter}{int(m)}" for row, m in zip(data_rows.tolist(), mark)}
+        if header_row is not None:
+            suffix[header_row] = f"{delimiter}virtual"
     with open(path, "w", encoding="utf-8") as handle:
         for i, line in enumerate(lines):
             if i not in dropped:
-                handle.write(line + "\n")
+                handle.write(line + suffix.get(i, "") + "\n")
+
+
+def columns_text(scan: Scan) -> dict[str, np.ndarray]:
+    """Columns after x y z, named by the header line where there is one (column_4... otherwise)."""
+    from model.scan_io.numeric import integral_column
+
+    lines, rows = scan.source["lines"], scan.source["data_rows"]
+    header_row = scan.source.get("header_row")
+    table = _parse_all([lines[i] for i in rows], rows)
+    names = _SPLIT.split(lines[header_row].strip()) if header_row is not None else []
+    out = {}
+    for k in range(3, table.shape[1]):
+        name = names[k] if k < len(names) else f"column_{k + 1}"
+        out[name] = integral_column(table[:, k])
+    return out
+
+
+def _parse_all(rows: list[str], line_numbers) -> np.ndarray:
+    from model.scan_io.numeric import parse_rows
+
+    return parse_rows(rows, "text", int(line_numbers[0]) if len(line_numbers) else 0)
+
+
+def write_text_table(table, path: Path) -> None:
+    """Any scan as XYZ text: a header line naming the columns, then one space-separated line per
+    point (coordinates to the micrometre, attributes as they are, `virtual` with --mark)."""
+    from model.scan_io.table import number_columns
+
+    columns = number_columns(table.columns)
+    names = ["x", "y", "z"] + list(columns) + (["virtual"] if table.mark is not None else [])
+    parts = [table.points] + [np.asarray(v, dtype=np.float64)[:, None] for v in columns.values()]
+    if table.mark is not None:
+        parts.append(np.asarray(table.mark, dtype=np.float64)[:, None])
+    data = np.hstack(parts)
+    fmt = ["%.6f"] * 3 + ["%.10g"] * (data.shape[1] - 3)
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write(" ".join(names) + "\n")
+        np.savetxt(handle, data, fmt=fmt)

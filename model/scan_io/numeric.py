@@ -1,0 +1,60 @@
+"""Numeric rows of the text formats (PTS, PTX, ascii PCD) as one float table, with the line to blame."""
+from __future__ import annotations
+
+import io
+import re
+
+import numpy as np
+
+from model.errors import ScanInputError
+
+_SPLIT = re.compile(r"[,\s;]+")
+
+
+def parse_rows(rows: list[str], name: str, first_line: int, min_columns: int = 3) -> np.ndarray:
+    """(len(rows), k) float64. numpy's C parser takes the regular case (equal rows, one delimiter);
+    anything else is split line by line, which also finds the first bad line (1-based in messages)."""
+    if not rows:
+        return np.zeros((0, min_columns))
+    delimiter = "," if "," in rows[0] else None
+    try:
+        table = np.loadtxt(io.StringIO("\n".join(rows)), delimiter=delimiter, dtype=np.float64, ndmin=2)
+        if table.shape[0] == len(rows) and table.shape[1] >= min_columns:
+            return table
+    except ValueError:
+        pass
+    fields = [_SPLIT.split(row.strip()) for row in rows]
+    widths = {len(f) for f in fields}
+    for offset, row_fields in enumerate(fields):
+        if len(row_fields) < min_columns:
+            raise ScanInputError(f"{name}: line {first_line + offset + 1} has fewer than {min_columns} columns")
+        try:
+            [float(value) for value in row_fields]
+        except ValueError:
+            raise ScanInputError(f"{name}: line {first_line + offset + 1} holds something that is not a "
+                                 f"number") from None
+    if len(widths) > 1:
+        # Rows of different widths (some with colour, some without): the shortest width is common.
+        width = min(widths)
+        return np.array([f[:width] for f in fields], dtype=np.float64)
+    return np.array(fields, dtype=np.float64)
+
+
+def split_row(row: str) -> list[str]:
+    return _SPLIT.split(row.strip())
+
+
+def read_lines(path, kind: str) -> list[str]:
+    """The file's lines, or one clear error for bytes that are not text."""
+    try:
+        return path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise ScanInputError(f"{path.name}: not a {kind} file (bytes that are not UTF-8 text)") from None
+
+
+def integral_column(values: np.ndarray) -> np.ndarray:
+    """A text column as int64 where every value is a whole number (intensity, colour), else float64."""
+    if values.size and np.all(np.isfinite(values)) and np.all(values == np.round(values)) \
+            and np.abs(values).max() < 2 ** 53:
+        return values.astype(np.int64)
+    return values
