@@ -4,7 +4,7 @@ PIP     := .venv/bin/pip
 STAMP   := .venv/.installed
 DEB_LIBS := libusb-1.0-0 libgomp1
 
-.PHONY: setup test demo bench retrain-model clean-venv
+.PHONY: setup test demo bench retrain-model clean-venv up down
 
 setup: $(STAMP)
 
@@ -23,6 +23,13 @@ test: setup
 
 demo: setup
 	bash samples/demo.sh
+
+# The whole service on this machine, without Docker (Redis, S3 server, workers, beat, API).
+up: setup
+	$(PY) scripts/local_stack.py up
+
+down:
+	@test -x $(PY) && $(PY) scripts/local_stack.py down || true
 
 bench: setup
 	$(PY) -m bench.run_all

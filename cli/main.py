@@ -15,6 +15,7 @@ COMMANDS = {
     "train": "cli.train_command",
     "finetune": "cli.train_command",
     "evaluate": "cli.evaluate_command",
+    "submit": "cli.submit_command",
 }
 
 

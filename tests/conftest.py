@@ -1,4 +1,5 @@
 """Shared fixtures: small scans, a model file for the command-line plumbing, the real files."""
+pytest_plugins = ["tests.service_fixtures"]
 import os
 from pathlib import Path
 

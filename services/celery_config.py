@@ -1,0 +1,54 @@
+"""The Celery configuration the API (which only sends tasks, by name) and the workers share.
+
+Tuned for long CPU jobs (DESIGN.md): a task is acknowledged only when it finished, a worker that
+dies hands its task back, each worker process takes one task at a time, and Redis does not hand a
+running task to a second worker before `visibility_timeout` has passed.
+"""
+from __future__ import annotations
+
+from celery import Celery
+
+from services.settings import Settings
+
+RUN_JOB = "vpr.run_job"
+RUN_STATION = "vpr.run_station"
+SCAN_INBOXES = "vpr.scan_inboxes"
+RECOVER_JOBS = "vpr.recover_jobs"
+DELIVER_WEBHOOK = "vpr.deliver_webhook"
+
+
+def make_celery(settings: Settings, name: str = "vpr") -> Celery:
+    app = Celery(name, broker=settings.redis_url)
+    transport = {"visibility_timeout": settings.visibility_timeout}
+    app.conf.update(
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        worker_prefetch_multiplier=1,
+        broker_transport_options=transport,
+        result_backend=None,               # job state lives in the job records, not in Celery
+        task_ignore_result=True,
+        task_soft_time_limit=settings.job_soft_time_limit,
+        task_time_limit=settings.job_hard_time_limit,
+        task_default_queue=settings.queue,
+        task_routes={RUN_JOB: {"queue": settings.queue}, RUN_STATION: {"queue": settings.queue},
+                     SCAN_INBOXES: {"queue": settings.queue}, RECOVER_JOBS: {"queue": settings.queue},
+                     DELIVER_WEBHOOK: {"queue": settings.queue}},
+        task_serializer="json", accept_content=["json"],
+        broker_connection_retry_on_startup=True,
+        # A worker replaces its process after each long job: memory a 10M-point scan took is
+        # returned to the system, and a leak cannot build up over months.
+        worker_max_tasks_per_child=50,
+        worker_hijack_root_logger=False,
+        beat_schedule=beat_schedule(settings),
+    )
+    return app
+
+
+def beat_schedule(settings: Settings) -> dict:
+    # Expiring the periodic tasks keeps a backlog of them from piling up while workers are busy.
+    schedule = {"recover-jobs": {"task": RECOVER_JOBS, "schedule": settings.recover_interval_seconds,
+                                 "options": {"expires": settings.recover_interval_seconds}}}
+    if settings.inbox_enabled:
+        schedule["scan-inboxes"] = {"task": SCAN_INBOXES, "schedule": settings.inbox_interval_seconds,
+                                    "options": {"expires": settings.inbox_interval_seconds}}
+    return schedule

@@ -1,0 +1,47 @@
+"""A small HTTP client over the real API for the integration tests."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import httpx
+
+FINAL = ("succeeded", "failed", "canceled")
+
+
+class Api:
+    def __init__(self, url: str, key: str | None):
+        headers = {"Authorization": f"Bearer {key}"} if key else {}
+        self.http = httpx.Client(base_url=url, headers=headers, timeout=30)
+
+    def upload(self, path: Path, origin: str | None = None) -> dict:
+        with open(path, "rb") as handle:
+            response = self.http.post("/v1/scans", files={"file": (path.name, handle)},
+                                      data={"origin": origin} if origin else None)
+        assert response.status_code == 201, response.text
+        return response.json()
+
+    def submit(self, scan_id: str, key: str | None = None, **body) -> dict:
+        headers = {"Idempotency-Key": key} if key else {}
+        response = self.http.post("/v1/jobs", json={"scan_id": scan_id, **body}, headers=headers)
+        assert response.status_code == 202, response.text
+        return response.json()
+
+    def job(self, job_id: str) -> dict:
+        response = self.http.get(f"/v1/jobs/{job_id}")
+        assert response.status_code == 200, response.text
+        return response.json()
+
+    def wait(self, job_id: str, timeout: float = 120, states=FINAL) -> dict:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            job = self.job(job_id)
+            if job["state"] in states:
+                return job
+            time.sleep(0.25)
+        raise TimeoutError(f"job {job_id} still {job['state']} ({job['stage']}) after {timeout} s")
+
+    def artifact(self, job_id: str, name: str) -> bytes:
+        response = self.http.get(f"/v1/jobs/{job_id}/artifacts/{name}")
+        assert response.status_code == 200, response.text
+        return response.content

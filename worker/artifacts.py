@@ -1,0 +1,75 @@
+"""The files a finished job offers: the cleaned scan (the input's format unless asked otherwise),
+the virtual points alone, labels and scores in input order, the report, the preview."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from worker.preview import preview_png
+
+EXTENSIONS = {"npy": ".npy", "ply": ".ply", "text": ".txt", "las": ".las", "laz": ".laz", "pcd": ".pcd",
+              "e57": ".e57", "ptx": ".ptx", "pts": ".pts"}
+
+
+class ArtifactWriter:
+    def __init__(self, folder: Path, scan, result, scan_record, options: dict, bundle):
+        self.folder, self.scan, self.result = folder, scan, result
+        self.scan_record, self.options, self.bundle = scan_record, options, bundle
+        folder.mkdir(parents=True, exist_ok=True)
+        requested = options.get("output_format") or "same"
+        self.format = scan.format if requested == "same" else requested
+        stem = Path(scan_record.filename).stem or "scan"
+        self.stem, self.extension = stem, EXTENSIONS.get(self.format, "")
+
+    def write_all(self, read_seconds: float) -> dict[str, tuple[Path, str]]:
+        """name -> (local path, download file name)."""
+        from model.scan_io import write_scan
+
+        labels = self.result.labels
+        files: dict[str, tuple[Path, str]] = {}
+        mark = bool(self.options.get("mark"))
+        cleaned = self.folder / f"cleaned{self.extension}"
+        keep = np.ones(len(labels), bool) if mark else labels == 0
+        write_scan(self.scan, keep, cleaned, output_format=self.format,
+                   mark=labels if mark else None)
+        files["cleaned"] = (cleaned, f"{self.stem}_clean{self.extension}")
+        if labels.any():
+            virtual = self.folder / f"virtual{self.extension}"
+            write_scan(self.scan, labels == 1, virtual, output_format=self.format)
+            files["virtual"] = (virtual, f"{self.stem}_virtual{self.extension}")
+        for name, array in (("labels", labels.astype(np.uint8)), ("scores", self.result.scores.astype(np.float32))):
+            path = self.folder / f"{name}.npy"
+            np.save(path, array)
+            files[name] = (path, f"{self.stem}_{name}.npy")
+        preview = self.folder / "preview.png"
+        preview.write_bytes(self._preview())
+        files["preview"] = (preview, f"{self.stem}_preview.png")
+        report = self.folder / "report.json"
+        report.write_text(json.dumps(self.report(read_seconds, {}), indent=2))
+        files["report"] = (report, f"{self.stem}_report.json")
+        return files
+
+    def _preview(self) -> bytes:
+        """The first station, in its own sensor frame (the frame the method saw)."""
+        station = self.scan.station_list()[0]
+        points = (self.scan.points[station.index] - station.translation) @ station.rotation
+        if not station.pose_known and self.scan_record.origin:
+            points = points - np.asarray(self.scan_record.origin)
+        return preview_png(points, self.result.labels[station.index])
+
+    def report(self, read_seconds: float, stage_seconds: dict) -> dict:
+        result, n = self.result, len(self.result.labels)
+        return {
+            "scan_id": self.scan_record.id, "filename": self.scan_record.filename,
+            "format": self.scan.format, "output_format": self.format, "marked": bool(self.options.get("mark")),
+            "points_in": n, "points_removed": result.removed, "points_out": n - result.removed,
+            "removed_share": result.removed / n if n else 0.0,
+            "points_at_origin_kept": result.dropped_zero_range,
+            "threshold": result.threshold,
+            "model": {"name": self.bundle.name, "sha256": self.bundle.sha256},
+            "stations": getattr(result, "stations", []),
+            "warnings": list(self.scan.info.get("warnings", [])),
+            "seconds": {"read": read_seconds, **result.seconds, **stage_seconds},
+        }
