@@ -27,8 +27,14 @@ def preview_png(points: np.ndarray, labels: np.ndarray, height: int = 256, width
 
     def panel(show: np.ndarray, paint: np.ndarray) -> np.ndarray:
         image = np.zeros((height, width, 3), dtype=np.uint8)
+        filled = np.zeros((height, width), dtype=bool)
         chosen = order[show[order]]
         image[rows[chosen], cols[chosen]] = paint[chosen]
+        filled[rows[chosen], cols[chosen]] = True
+        # A scanner coarser than the picture leaves empty columns between its rays (stripes):
+        # an empty pixel takes its left neighbour's colour, once.
+        gaps = ~filled & np.roll(filled, 1, axis=1)
+        image[gaps] = np.roll(image, 1, axis=1)[gaps]
         return image
 
     marked = colours.copy()
