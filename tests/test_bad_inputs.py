@@ -167,3 +167,15 @@ def test_random_bytes_give_scan_input_error_or_a_scan(tmp_path, magic, body):
             action(path)
         except ScanInputError as error:
             assert "\n" not in str(error)
+
+
+def test_a_laz_decompressor_crash_is_a_clear_error_not_an_abort(tmp_path, monkeypatch):
+    # lazrs aborts the process on some corrupt streams (seen in CI's fuzzing): the records are
+    # decompressed by a child process, and a child that dies is reported as a corrupt file.
+    from model.errors import ScanInputError
+    from model.scan_io import laz_isolated, read_scan
+
+    source = real_fixtures_dir() / "simple.laz"
+    monkeypatch.setattr(laz_isolated, "_CHILD", ["-c", "import os; os.abort()"])
+    with pytest.raises(ScanInputError, match="corrupt"):
+        read_scan(source)

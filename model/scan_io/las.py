@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from model.errors import ScanInputError
+from model.scan_io.laz_isolated import decompress_records
 from model.scan_io.scan import Scan
 from model.scan_io.table import COORDINATES, Table, number_columns
 
@@ -96,33 +97,52 @@ def read_las(path: Path) -> Scan:
         if count == 0:
             raise ScanInputError(f"{path.name}: the file holds no points")
         _check_size(path, header)
-        try:
-            records = np.empty(count, dtype=header.point_format.dtype())
-        except (MemoryError, ValueError):
-            raise ScanInputError(f"{path.name}: the header promises {count} points, more than this "
-                                 f"machine can hold") from None
-        xyz = np.empty((count, 3), dtype=np.float64)
-        done = 0
-        try:
-            for chunk in reader.chunk_iterator(CHUNK):
-                n = min(len(chunk), count - done)
-                records[done:done + n] = chunk.array[:n]
-                with np.errstate(over="ignore", invalid="ignore"):  # absurd scales: refused as inf below
-                    for axis, raw in enumerate("XYZ"):
-                        xyz[done:done + n, axis] = chunk.array[raw][:n] * header.scales[axis] + header.offsets[axis]
-                done += n
-                if done == count:
-                    break
-        except Exception as error:  # a LAZ stream cut or corrupt midway
-            raise ScanInputError(f"{path.name}: the point data is unreadable after {done} of {count} "
-                                 f"points ({str(error).splitlines()[0] if str(error) else type(error).__name__})") \
-                from None
-        if done < count:
-            raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
-                                 f"{done} (truncated?)")
+        dtype = header.point_format.dtype()
+        if header.are_points_compressed:
+            records = decompress_records(path, dtype, count, _scratch_dir(path))
+        else:
+            try:
+                records = np.empty(count, dtype=dtype)
+            except (MemoryError, ValueError):
+                raise ScanInputError(f"{path.name}: the header promises {count} points, more than this "
+                                     f"machine can hold") from None
+            _read_records(reader, records, path)
+    xyz = np.empty((count, 3), dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd scales: refused as inf later
+        for start in range(0, count, CHUNK):
+            part = records[start:start + CHUNK]
+            for axis, raw in enumerate("XYZ"):
+                xyz[start:start + len(part), axis] = part[raw] * header.scales[axis] + header.offsets[axis]
     fmt = "laz" if header.are_points_compressed else "las"
     return Scan(points=xyz, format=fmt, labels=_labels(records, header),
                 source={"header": header, "records": records})
+
+
+def _read_records(reader, records: np.ndarray, path: Path) -> None:
+    """Uncompressed records, chunk by chunk into the one array (never the file twice in memory)."""
+    count, done = len(records), 0
+    try:
+        for chunk in reader.chunk_iterator(CHUNK):
+            n = min(len(chunk), count - done)
+            records[done:done + n] = chunk.array[:n]
+            done += n
+            if done == count:
+                break
+    except Exception as error:  # a stream cut or corrupt midway
+        raise ScanInputError(f"{path.name}: the point data is unreadable after {done} of {count} "
+                             f"points ({str(error).splitlines()[0] if str(error) else type(error).__name__})") \
+            from None
+    if done < count:
+        raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
+                             f"{done} (truncated?)")
+
+
+def _scratch_dir(path: Path) -> Path:
+    """Where the decompressed records go for a moment: beside the file if writable, else /tmp."""
+    import os
+    import tempfile
+
+    return path.parent if os.access(path.parent, os.W_OK) else Path(tempfile.gettempdir())
 
 
 def _labels(records: np.ndarray, header) -> np.ndarray | None:
