@@ -45,22 +45,69 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
     parser.add_argument("--refine-steps", type=int, default=1500)
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
+    parser.add_argument("--cache-dir", type=Path,
+                        help="where prepared maps are kept between runs (default: $XDG_CACHE_HOME/vpr/maps, "
+                             "else ~/.cache/vpr/maps); a scan is prepared once, then loaded when a step draws it")
+    parser.add_argument("--cache-max-gb", type=float,
+                        help="size limit of the map cache; least recently used maps are evicted (default: "
+                             "half of the disk's free space plus the cache's own, at most 20)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="prepare every scan into memory instead (the training set must fit in RAM)")
+    parser.add_argument("--log-json", metavar="FILE",
+                        help="append the training history as JSON lines (one per validation interval) to FILE, "
+                             "'-' for stdout (default: CHECKPOINT.jsonl)")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress display and no messages on stderr (warnings and errors still)")
 
 
 def _fit(args, pipeline, network, config, name: str) -> int:
+    import json
+
     from model.checkpoint import save_bundle
+    from model.map_cache import GB, MapCache
+    from model.progress import Progress
     from model.training import fit
 
     train = labelled_files(args.train)
     if not train:
         raise ScanInputError("no labelled scans in --train")
     refine = labelled_files(args.refine) or train
+    if args.cache_max_gb is not None and args.cache_max_gb < 0:
+        raise ScanInputError("--cache-max-gb must be 0 or more")
+
+    progress = None if args.quiet else Progress(sys.stderr)
 
     def log(message: str) -> None:
-        print(message, file=sys.stderr, flush=True)
+        if progress is not None:
+            progress.message(message)
 
-    bundle = fit(train, labelled_files(args.val), refine, pipeline, network, config,
-                 args.checkpoint or args.output.with_suffix(".ckpt"), name, log)
+    def warn(message: str) -> None:
+        if progress is not None:
+            progress.message(message)
+        else:
+            print(message, file=sys.stderr, flush=True)
+
+    checkpoint = args.checkpoint or args.output.with_suffix(".ckpt")
+    cache = None
+    if not args.no_cache:
+        try:
+            cache = MapCache(args.cache_dir, None if args.cache_max_gb is None else int(args.cache_max_gb * GB), warn)
+            log(f"map cache {cache.directory} (limit {cache.max_bytes / GB:.1f} GB)")
+        except OSError as error:   # a read-only home, a full disk: train as before, from memory
+            warn(f"warning: no map cache ({error}); every scan is prepared into memory")
+    json_target = args.log_json or f"{checkpoint}.jsonl"
+    json_file = sys.stdout if json_target == "-" else open(json_target, "a", encoding="utf-8")
+
+    def record(entry: dict) -> None:
+        json_file.write(json.dumps(entry) + "\n")
+        json_file.flush()
+
+    try:
+        bundle = fit(train, labelled_files(args.val), refine, pipeline, network, config, checkpoint, name, log,
+                     cache=cache, progress=progress, record=record)
+    finally:
+        if json_file is not sys.stdout:
+            json_file.close()
     digest = save_bundle(bundle, args.output)
     log(f"wrote {args.output} (sha256 {digest[:12]})")
     return 0

@@ -1,13 +1,18 @@
 """Training: the network on cell labels (Eq. 6), then the per-point refinement head on point labels.
 
-Scans are prepared once (map, features, path keys) and kept in memory; a horizontal flip of a map is
-the map of the cloud mirrored in y (u -> W - 1 - u), so a flipped sample flips its features and
-remaps its path keys on every level instead of being prepared again: geometry stays consistent.
+Scans are prepared once (map, features, path keys): into the on-disk map cache (model/map_cache.py),
+from which a training step loads the one scan it draws, or without a cache into memory. A horizontal
+flip of a map is the map of the cloud mirrored in y (u -> W - 1 - u), so a flipped sample flips its
+features and remaps its path keys on every level instead of being prepared again: geometry stays
+consistent. Progress for people goes to a `Progress` (model/progress.py); every history entry also
+goes to `record` (the CLI's JSON-lines file), or as a JSON line to `log` when there is no `record`.
 """
 from __future__ import annotations
 
 import json
 import time
+from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -21,8 +26,10 @@ from model.evaluation import point_metrics
 from model.config import PipelineConfig
 from model.inference import predict_cells
 from model.loss import masked_bce
+from model.map_cache import MapCache, entry_key
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import PreparedMap, batch_csr, prepare
+from model.progress import Progress
 from model.ray_paths import PathKeys
 from model.refinement import RefinementHead, point_features
 from model.unprojection import cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled
@@ -84,6 +91,82 @@ def network_sample(sample: Sample) -> NetworkSample:
     return NetworkSample(sample.name, p.features, sample.cells, p.layer_map.valid, p.keys)
 
 
+class CachedScans(Sequence):
+    """Training scans as `train_network` reads them: `scans[i]` is scan i's NetworkSample, loaded
+    from the map cache when drawn (memory holds the last `in_memory` of them), prepared again only
+    when the cache has lost it or it did not fit. `prepared` counts the preparations."""
+
+    def __init__(self, paths: list[Path], pipeline: PipelineConfig, levels: list[int], cache: MapCache,
+                 in_memory: int = 2):
+        self.paths, self.pipeline, self.levels, self.cache = list(paths), pipeline, levels, cache
+        self.keys = [entry_key(p, pipeline, levels, "network") for p in self.paths]
+        for key in self.keys:
+            cache.pin(key)
+        self.in_memory = in_memory
+        self._memory: OrderedDict[int, NetworkSample] = OrderedDict()
+        self.prepared = 0
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def ensure(self, i: int) -> bool:
+        """Scan i in the cache (prepared and stored if it is not there); True if it was there."""
+        if self.cache.touch(self.keys[i]):
+            return True
+        self._prepare(i)
+        return False
+
+    def _prepare(self, i: int) -> NetworkSample:
+        sample = network_sample(prepare_sample(self.paths[i], self.pipeline, self.levels))
+        self.prepared += 1
+        if self.keys[i] not in self.cache.skipped:
+            self.cache.put(self.keys[i], sample)
+        return sample
+
+    def __getitem__(self, i: int) -> NetworkSample:
+        if i in self._memory:
+            self._memory.move_to_end(i)
+            return self._memory[i]
+        sample = None
+        if self.keys[i] not in self.cache.skipped:
+            sample = self.cache.get(self.keys[i], NetworkSample)
+        if sample is None:
+            sample = self._prepare(i)
+        self._memory[i] = sample
+        while len(self._memory) > self.in_memory:
+            self._memory.popitem(last=False)
+        return sample
+
+
+class SampleLoader:
+    """Full Samples (validation, refinement) through the map cache: `load(path)`. `prepared` counts
+    preparations."""
+
+    def __init__(self, pipeline: PipelineConfig, levels: list[int], cache: MapCache | None):
+        self.pipeline, self.levels, self.cache = pipeline, levels, cache
+        self.prepared = 0
+
+    def key(self, path: Path) -> str:
+        return entry_key(path, self.pipeline, self.levels, "sample")
+
+    def pin(self, paths: list[Path]) -> None:
+        if self.cache is not None:
+            for path in paths:
+                self.cache.pin(self.key(path))
+
+    def load(self, path: Path) -> Sample:
+        key = self.key(path) if self.cache is not None else None
+        if key is not None and key not in self.cache.skipped:
+            sample = self.cache.get(key, Sample)
+            if sample is not None:
+                return sample
+        sample = prepare_sample(path, self.pipeline, self.levels)
+        self.prepared += 1
+        if key is not None and key not in self.cache.skipped:
+            self.cache.put(key, sample)
+        return sample
+
+
 def _flip_keys(keys: PathKeys) -> PathKeys:
     w = keys.width
     def mirror(flat):
@@ -118,13 +201,28 @@ def validate(network: VirtualPointNet, samples: list[Sample], pipeline: Pipeline
     return point_metrics(np.concatenate(labels), np.concatenate(predicted))
 
 
-def train_network(network: VirtualPointNet, train: list[NetworkSample], val: list[Sample], pipeline: PipelineConfig,
-                  config: TrainConfig, checkpoint: Path, log: Callable[[str], None] = print) -> list[dict]:
+def _record(entry: dict, record: Callable[[dict], None] | None, log: Callable[[str], None],
+            progress: Progress | None) -> None:
+    """A history entry to `record` (else to `log` as a JSON line), and to the progress display."""
+    if record is not None:
+        record(entry)
+    else:
+        log(json.dumps(entry))
+    if progress is not None:
+        progress.report(entry)
+
+
+def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val: list[Sample],
+                  pipeline: PipelineConfig, config: TrainConfig, checkpoint: Path,
+                  log: Callable[[str], None] = print, progress: Progress | None = None,
+                  record: Callable[[dict], None] | None = None) -> list[dict]:
     """AdamW on masked BCE, one scan per step; resumes from `checkpoint` if it exists.
 
+    `train` is any sequence (a list in memory, or CachedScans that loads the drawn scan from disk).
     With validation scans, the network that is returned is the one with the best validation F1
     seen at any validation step, not the last: with one scan per step the F1 swings by several
     points from one validation to the next (0.70-0.77 in the shipped model's training).
+    Every history entry goes to `record` (else to `log` as a JSON line) and to `progress`.
     """
     optimizer = torch.optim.AdamW(network.parameters(), lr=config.lr, betas=config.betas,
                                   weight_decay=config.weight_decay)
@@ -140,6 +238,9 @@ def train_network(network: VirtualPointNet, train: list[NetworkSample], val: lis
         best = state.get("best", best)
         rng = np.random.default_rng([config.seed, start_step])
         log(f"resumed from step {start_step}")
+    if progress is not None:
+        progress.start("network", config.steps, start_step)
+        progress.restore_best(best["f1"], best["step"])
     network.train()
     running, started = [], time.perf_counter()
     for step in range(start_step, config.steps):
@@ -151,13 +252,15 @@ def train_network(network: VirtualPointNet, train: list[NetworkSample], val: lis
         optimizer.step()
         running.append(loss.item())
         done = step + 1
+        if progress is not None:
+            progress.update(done, float(np.mean(running)))
         if done % config.validate_every == 0 or done == config.steps:
             metrics = validate(network, val, pipeline) if val else {}
             entry = {"step": done, "loss": float(np.mean(running)), "seconds": time.perf_counter() - started,
                      **{k: metrics[k] for k in ("precision", "recall", "f1") if k in metrics}}
             history.append(entry)
             running = []
-            log(json.dumps(entry))
+            _record(entry, record, log, progress)
             if "f1" in entry and entry["f1"] > best["f1"]:
                 best = {"f1": entry["f1"], "step": done,
                         "network": {k: v.detach().clone() for k, v in network.state_dict().items()}}
@@ -166,6 +269,8 @@ def train_network(network: VirtualPointNet, train: list[NetworkSample], val: lis
             torch.save({"network": network.state_dict(), "optimizer": optimizer.state_dict(),
                         "step": done, "history": history, "best": best}, tmp)
             tmp.replace(checkpoint)
+    if progress is not None:
+        progress.finish()
     if best["network"] is not None:
         network.load_state_dict(best["network"])
         log(f"keeping the network of step {best['step']} (validation F1 {best['f1']:.4f})")
@@ -173,13 +278,21 @@ def train_network(network: VirtualPointNet, train: list[NetworkSample], val: lis
 
 
 def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: PipelineConfig,
-                    points_per_scan: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+                    points_per_scan: int, rng: np.random.Generator,
+                    loader: SampleLoader | None = None,
+                    progress: Progress | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Point features and labels from the frozen network; every virtual point of a scan is kept and
-    real points are subsampled to `points_per_scan` in all. Scans are prepared one at a time."""
+    real points are subsampled to `points_per_scan` in all. Scans are prepared (or loaded from the
+    `loader`'s map cache) one at a time."""
     bundle = ModelBundle("refinement", pipeline, network).eval()
+    loader = loader or SampleLoader(pipeline, network.config.path_levels, None)
     feats, labels = [], []
-    for path in paths:
-        sample = prepare_sample(path, pipeline, network.config.path_levels)
+    if progress is not None:
+        progress.start("refine maps", len(paths), every=max(1, len(paths) // 10))
+    for done, path in enumerate(paths, 1):
+        if progress is not None and done > 1:
+            progress.update(done - 1)
+        sample = loader.load(path)
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         layer_map = sample.prepared.layer_map
         layers = sorted_point_layers(layer_map)
@@ -193,13 +306,19 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         # Real points were subsampled: weight them back up so the head learns the true prior.
         weight = np.concatenate([np.ones(virtual.size), np.full(take_real.size, real.size / max(take_real.size, 1))])
         labels.append(np.stack([point_labels[chosen], weight], axis=1))
+    if progress is not None:
+        progress.update(len(paths))
+        progress.finish()
     return torch.from_numpy(np.concatenate(feats)), torch.from_numpy(np.concatenate(labels).astype(np.float32))
 
 
 def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: PipelineConfig,
-                     config: TrainConfig, log: Callable[[str], None] = print) -> RefinementHead:
+                     config: TrainConfig, log: Callable[[str], None] = print, loader: SampleLoader | None = None,
+                     progress: Progress | None = None, record: Callable[[dict], None] | None = None) -> RefinementHead:
     rng = np.random.default_rng(config.seed + 1)
-    feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng)
+    feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
+    if progress is not None:
+        progress.start("refine", config.refine_steps)
     head = RefinementHead(feats.shape[1])
     optimizer = torch.optim.AdamW(head.parameters(), lr=2e-3, weight_decay=1e-4)
     batch = 8192
@@ -211,8 +330,12 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if progress is not None:
+            progress.update(step + 1, loss.item())
         if (step + 1) % 500 == 0:
-            log(json.dumps({"refine_step": step + 1, "loss": loss.item()}))
+            _record({"refine_step": step + 1, "loss": loss.item()}, record, log, progress)
+    if progress is not None:
+        progress.finish()
     return head.eval()
 
 
@@ -258,19 +381,54 @@ def calibrate_threshold(bundle: ModelBundle, val: list[Sample]) -> tuple[float, 
 
 def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path], pipeline: PipelineConfig,
         network: VirtualPointNet, config: TrainConfig, checkpoint: Path, name: str,
-        log: Callable[[str], None] = print) -> ModelBundle:
-    """The whole recipe: prepare scans, train the network, then the refinement head, then validate."""
+        log: Callable[[str], None] = print, cache: MapCache | None = None, progress: Progress | None = None,
+        record: Callable[[dict], None] | None = None) -> ModelBundle:
+    """The whole recipe: prepare scans, train the network, then the refinement head, then validate.
+
+    With a `cache`, training scans are prepared into it (once: a later run on the same files and
+    settings prepares nothing) and loaded one per step, so the training set need not fit in memory;
+    validation and refinement scans go through it too. Without one, training scans are kept in
+    memory as NetworkSamples."""
     started = time.perf_counter()
     levels = network.config.path_levels
     pipeline.check_grid(levels[-1])
-    log("preparing scans")
-    train = [network_sample(prepare_sample(p, pipeline, levels)) for p in train_paths]
-    val = [prepare_sample(p, pipeline, levels) for p in val_paths]
-    log(f"{len(train)} training and {len(val)} validation scans prepared in {time.perf_counter() - started:.0f} s")
-    history = train_network(network, train, val, pipeline, config, checkpoint, log)
+    loader = SampleLoader(pipeline, levels, cache)
+    total = len(train_paths) + len(val_paths)
+    if progress is not None:
+        progress.start("preparing", total, every=max(1, total // 10))
+    else:
+        log("preparing scans")
+    if cache is not None:
+        train = CachedScans(train_paths, pipeline, levels, cache)
+        loader.pin(list(val_paths) + list(refine_paths))
+        cache.trim()
+        for i in range(len(train)):
+            train.ensure(i)
+            if progress is not None:
+                progress.update(i + 1)
+    else:
+        train = []
+        for i, path in enumerate(train_paths):
+            train.append(network_sample(prepare_sample(path, pipeline, levels)))
+            if progress is not None:
+                progress.update(i + 1)
+    val = []
+    for i, path in enumerate(val_paths):
+        val.append(loader.load(path))
+        if progress is not None:
+            progress.update(len(train_paths) + i + 1)
+    if progress is not None:
+        progress.finish()
+    if cache is not None:
+        fresh = train.prepared + loader.prepared
+        log(f"{len(train)} training and {len(val)} validation scans ready in {time.perf_counter() - started:.0f} s "
+            f"({fresh} prepared, {total - fresh} from the map cache {cache.directory})")
+    else:
+        log(f"{len(train)} training and {len(val)} validation scans prepared in {time.perf_counter() - started:.0f} s")
+    history = train_network(network, train, val, pipeline, config, checkpoint, log, progress, record)
     del train
     log("training the refinement head")
-    head = train_refinement(network, refine_paths, pipeline, config, log)
+    head = train_refinement(network, refine_paths, pipeline, config, log, loader, progress, record)
     bundle = ModelBundle(name, pipeline.model_copy(update={"unprojection": "refined"}), network, head).eval()
     bundle.metadata = {"train_scans": [p.stem for p in train_paths], "val_scans": [p.stem for p in val_paths],
                        "refine_scans": [p.stem for p in refine_paths], "steps": config.steps,
@@ -281,7 +439,12 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
         bundle.metadata["threshold_calibration"] = best
         log(f"threshold {threshold:.2f} (validation F1 {best['f1']:.4f})")
         bundle.metadata["validation"] = evaluate_bundle(bundle, val)
-        log(json.dumps({rule: {k: round(m[k], 4) for k in ("precision", "recall", "f1")}
-                        for rule, m in bundle.metadata["validation"].items()}))
+        figures = {rule: {k: round(m[k], 4) for k in ("precision", "recall", "f1")}
+                   for rule, m in bundle.metadata["validation"].items()}
+        if record is not None:
+            record({"validation": figures, "threshold": threshold})
+            log("validation F1: " + ", ".join(f"{rule} {m['f1']:.3f}" for rule, m in figures.items()))
+        else:
+            log(json.dumps(figures))
     bundle.metadata["seconds"] = time.perf_counter() - started
     return bundle

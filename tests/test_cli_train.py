@@ -1,4 +1,6 @@
 """`vpr train` and `vpr finetune` as processes, on tiny budgets: the plumbing, not the accuracy."""
+import json
+import os
 import subprocess
 import sys
 
@@ -9,24 +11,39 @@ from model.checkpoint import load_bundle
 from tests.conftest import mirror_room
 
 
-def run_vpr(*args):
+def run_vpr(*args, cache_home=None):
+    """`vpr ARGS`; the map cache's default directory under `cache_home` (never the user's ~/.cache)."""
+    env = dict(os.environ)
+    if cache_home is not None:
+        env["XDG_CACHE_HOME"] = str(cache_home)
     return subprocess.run([sys.executable, "-m", "cli.main", *map(str, args)], capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, env=env)
 
 
-def test_train_then_finetune_on_a_labelled_ply(tmp_path):
+def write_rooms(directory):
     points, labels = mirror_room()
-    np.save(tmp_path / "room_a.npy", np.column_stack([points, labels]).astype(np.float32))
+    np.save(directory / "room_a.npy", np.column_stack([points, labels]).astype(np.float32))
     vertex = np.zeros(len(points), dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("label", "u1")])
     vertex["x"], vertex["y"], vertex["z"] = points.T
     vertex["label"] = labels
-    PlyData([PlyElement.describe(vertex, "vertex")]).write(str(tmp_path / "room_b.ply"))
+    PlyData([PlyElement.describe(vertex, "vertex")]).write(str(directory / "room_b.ply"))
 
+
+def test_train_then_finetune_on_a_labelled_ply(tmp_path):
+    write_rooms(tmp_path)
     trained = tmp_path / "trained.pt"
     result = run_vpr("train", "--train", tmp_path / "room_a.npy", "--val", tmp_path / "room_b.ply",
                      "-o", trained, "--steps", "3", "--refine-steps", "3", "--height", "64", "--width", "128",
-                     "--name", "tiny")
+                     "--name", "tiny", cache_home=tmp_path / "xdg")
     assert result.returncode == 0, result.stderr
+    # stderr is no terminal here: plain progress lines, no carriage returns; maps in the default cache.
+    assert "\r" not in result.stderr
+    assert any(line.startswith("network  3/3  100%") and "F1" in line for line in result.stderr.splitlines())
+    assert len(list((tmp_path / "xdg" / "vpr" / "maps").glob("*.npz"))) == 3
+    # The history's JSON lines beside the checkpoint (--log-json's default).
+    entries = [json.loads(line) for line in (tmp_path / "trained.ckpt.jsonl").read_text().splitlines()]
+    assert entries[0]["step"] == 3 and {"loss", "precision", "recall", "f1"} <= set(entries[0])
+    assert "validation" in entries[-1]
     bundle = load_bundle(trained)
     assert bundle.name == "tiny" and bundle.refinement is not None
     assert bundle.pipeline.unprojection == "refined" and bundle.metadata["steps"] == 3
@@ -34,8 +51,11 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
 
     tuned = tmp_path / "tuned.pt"
     result = run_vpr("finetune", "--model", trained, "--train", tmp_path / "room_b.ply", "-o", tuned,
-                     "--steps", "2", "--refine-steps", "3")
+                     "--steps", "2", "--refine-steps", "3", "--quiet", "--no-cache", "--log-json", "-",
+                     cache_home=tmp_path / "xdg")
     assert result.returncode == 0, result.stderr
+    assert result.stderr == ""
+    assert [json.loads(line)["step"] for line in result.stdout.splitlines()] == [2]
     adapted = load_bundle(tuned)
     assert adapted.name == "tiny-finetuned" and adapted.pipeline.height == 64
     assert adapted.metadata["train_scans"] == ["room_b"]
@@ -44,5 +64,21 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
 def test_scans_without_labels_are_refused(tmp_path):
     points, _ = mirror_room()
     np.save(tmp_path / "plain.npy", points)
-    result = run_vpr("train", "--train", tmp_path / "plain.npy", "-o", tmp_path / "m.pt", "--steps", "1")
+    result = run_vpr("train", "--train", tmp_path / "plain.npy", "-o", tmp_path / "m.pt", "--steps", "1",
+                     cache_home=tmp_path / "xdg")
     assert result.returncode == 2 and "no label column" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_second_run_reads_its_maps_from_the_cache(tmp_path):
+    write_rooms(tmp_path)
+    args = ["train", "--train", tmp_path / "room_a.npy", "--val", tmp_path / "room_b.ply", "--steps", "2",
+            "--refine-steps", "2", "--height", "64", "--width", "128", "--cache-dir", tmp_path / "maps"]
+    first = run_vpr(*args, "-o", tmp_path / "one.pt")
+    second = run_vpr(*args, "-o", tmp_path / "two.pt")
+    assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+    assert "(2 prepared, 0 from the map cache" in first.stderr
+    assert "(0 prepared, 2 from the map cache" in second.stderr
+    # The same training from the maps on disk as from the freshly prepared ones ("seconds" differ).
+    losses = [[(entry["step"], entry["loss"], entry["f1"]) for entry in load_bundle(tmp_path / name).metadata["history"]]
+              for name in ("one.pt", "two.pt")]
+    assert losses[0] == losses[1]
