@@ -71,5 +71,8 @@ class ArtifactWriter:
             "model": {"name": self.bundle.name, "sha256": self.bundle.sha256},
             "stations": getattr(result, "stations", []),
             "warnings": list(self.scan.info.get("warnings", [])),
-            "seconds": {"read": read_seconds, **result.seconds, **stage_seconds},
+            # The pipeline's own stages, and the job's wall time per service stage (download,
+            # projecting ... upload): the two use some of the same names for different spans.
+            "seconds": {"read": read_seconds, **result.seconds},
+            "stage_seconds": dict(stage_seconds),
         }

@@ -23,7 +23,7 @@ def preview_png(points: np.ndarray, labels: np.ndarray, height: int = 256, width
     grey = (40 + 200 * (1.0 - np.clip(ranges / max(scale, 1e-6), 0.0, 1.0))).astype(np.uint8)
     colours = np.repeat(grey[:, None], 3, axis=1)
     # Painted far to near, so each pixel ends with its nearest point's colour.
-    order = np.argsort(-ranges, kind="stable")
+    order = np.argsort(-ranges.astype(np.float32))
 
     def panel(show: np.ndarray, paint: np.ndarray) -> np.ndarray:
         image = np.zeros((height, width, 3), dtype=np.uint8)
@@ -43,5 +43,5 @@ def preview_png(points: np.ndarray, labels: np.ndarray, height: int = 256, width
     after = panel(~virtual, colours)
     gap = np.full((4, width, 3), 255, dtype=np.uint8)
     buffer = io.BytesIO()
-    Image.fromarray(np.concatenate([before, gap, after])).save(buffer, format="PNG")
+    Image.fromarray(np.concatenate([before, gap, after])).save(buffer, format="PNG", compress_level=3)
     return buffer.getvalue()
