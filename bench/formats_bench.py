@@ -82,7 +82,11 @@ def run_case(case: str, path: Path) -> None:
         write_scan(scan, keep, out)
         seconds = time.perf_counter() - start
         out.unlink()
-    print(json.dumps({"seconds": seconds, "peak_mb": peak_mb(), "points": len(scan)}))
+    import resource
+
+    # The LAZ reader's child process (model/scan_io/laz_isolated.py) has a peak of its own.
+    child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    print(json.dumps({"seconds": seconds, "peak_mb": peak_mb(), "child_peak_mb": child_mb, "points": len(scan)}))
 
 
 def main() -> None:
@@ -108,7 +112,8 @@ def main() -> None:
                 output = subprocess.run([sys.executable, "-m", "bench.formats_bench", "--case", case,
                                          "--file", str(path)], check=True, capture_output=True, text=True).stdout
                 figures = json.loads(output.strip().splitlines()[-1])
-                cells += [f"{figures['seconds']:.1f}", f"{figures['peak_mb']:.0f} MB"]
+                child = f" (+{figures['child_peak_mb']:.0f} MB child)" if figures["child_peak_mb"] > 1 else ""
+                cells += [f"{figures['seconds']:.1f}", f"{figures['peak_mb']:.0f} MB{child}"]
             print(f"| {kind.upper()} | {figures['points'] / 1e6:.1f}M | {path.stat().st_size / 1e6:.0f} MB | "
                   + " | ".join(cells) + " |", flush=True)
 
