@@ -1,7 +1,7 @@
 # The batch service on Docker: redis, minio, api, worker (scalable), beat.
 #   docker compose up -d --build
 #   docker compose up -d --scale worker=4
-# Settings are the VPR_* variables of services/settings.py (README, "Service settings"); the
+# Settings are the VPR_* variables of services/settings.py (docs/SERVICE.md); the
 # values below can be overridden from the shell or an .env file beside this file.
 # tests/test_compose.py checks this file against the code (there is no Docker engine on CI).
 
@@ -26,7 +26,8 @@ x-vpr-build: &vpr-build
 services:
   redis:
     image: redis:7.4
-    # Append-only file on a volume: queued jobs and job records survive a Redis restart.
+    # Append-only file on a volume: the queue survives a Redis restart (job records live in the
+    # bucket; the service also re-sends jobs whose task a Redis without persistence lost).
     command: ["redis-server", "--appendonly", "yes"]
     volumes:
       - redis-data:/data
