@@ -10,7 +10,7 @@ import json
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from services.celery_config import RUN_JOB
+from services.celery_config import DELIVER_WEBHOOK, RUN_JOB
 from services.coordination import Coordination
 from services.records import BatchRecord, JobRecord, Records, new_id, now
 from services.storage import NotFound, ObjectStore, keys
@@ -117,7 +117,14 @@ class Jobs:
             job.state, job.stage, job.finished_at = "canceled", "canceled", now()
             self.records.put_job(job)
             self._finished(job)
+            self.notify(job)
         return job
+
+    def notify(self, job: JobRecord) -> None:
+        """One webhook per job outcome, sent by its own task (the worker does the same for the
+        outcomes it reaches)."""
+        if job.webhook_url and self.coordination.once("webhook", job.id, str(job.attempt)):
+            self.celery.send_task(DELIVER_WEBHOOK, args=[job.tenant, job.id, job.attempt])
 
     def retry(self, job: JobRecord) -> JobRecord:
         """A failed or canceled job runs again, as a new attempt (its old artifacts are replaced)."""

@@ -102,3 +102,25 @@ def test_a_bad_inbox_file_is_refused_once_and_not_retried(acme, service):
     seen = [o.object_name for o in store.list("acme/inbox-seen/")]
     refusals = [store.get_json(name) for name in seen]
     assert [r for r in refusals if r["key"] == bad_key and "refused" in r]
+
+
+def test_canceling_a_queued_job_sends_its_webhook(acme, room_scan, tmp_path):
+    from tests.conftest import mirror_room
+
+    points, _ = mirror_room(seed=9, n_box=400_000, n_wall=600_000)
+    big = tmp_path / "big.npy"
+    np.save(big, points.astype(np.float32))
+    receiver = Receiver()
+    try:
+        running = acme.submit(acme.upload(big)["id"])
+        waiting = acme.submit(acme.upload(room_scan)["id"], webhook_url=receiver.url)
+        acme.wait(running["id"], states=("running",), timeout=60)
+        assert acme.http.post(f"/v1/jobs/{waiting['id']}/cancel").json()["state"] == "canceled"
+        wait_until(lambda: receiver.requests)
+        body = json.loads(receiver.requests[0][1])
+        assert body["id"] == waiting["id"] and body["state"] == "canceled"
+        acme.wait(running["id"])
+        time.sleep(1.0)
+        assert len(receiver.requests) == 1
+    finally:
+        receiver.close()

@@ -257,10 +257,4 @@ class JobRunner:
 
     def _notify(self) -> None:
         """One webhook per outcome: sent as its own task, so retries do not hold this worker."""
-        if not self.job.webhook_url:
-            return
-        from services.celery_config import DELIVER_WEBHOOK
-        from worker.celery_app import app
-
-        if self.svc.coordination.once("webhook", self.job.id, str(self.job.attempt)):
-            app.send_task(DELIVER_WEBHOOK, args=[self.tenant, self.job.id, self.job.attempt])
+        self.svc.jobs.notify(self.job)
