@@ -2,7 +2,6 @@
 trained with, in one torch file. Loading never builds a model without trained weights."""
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import torch
 
 from model.config import PipelineConfig
 from model.errors import ModelNotInstalledError, ScanInputError
+from model.file_hash import file_sha256
 from model.network import NetworkConfig, VirtualPointNet
 from model.refinement import RefinementHead
 
@@ -52,13 +52,6 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
     tmp.replace(path)
     return file_sha256(path)
 
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def load_bundle(path: Path | None = None) -> ModelBundle:

@@ -3,11 +3,11 @@ bytes are stored once, unmodified, under a key the server made.
 """
 from __future__ import annotations
 
-import hashlib
 import re
 from pathlib import Path
 
 from model.errors import ScanInputError
+from model.file_hash import file_sha256
 from services.records import Records, ScanRecord, new_id
 from services.settings import Settings
 from services.storage import ObjectStore, keys
@@ -21,14 +21,6 @@ def display_name(filename: str | None) -> str:
     base = re.split(r"[\\/]", filename or "")[-1]
     base = _UNSAFE.sub("_", base).strip("._") or "scan"
     return base[-100:]
-
-
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def check_scan_file(path: Path, settings: Settings) -> dict:
@@ -48,7 +40,7 @@ def store_scan(path: Path, filename: str | None, tenant: str, origin: list[float
     """Checks a local file and stores it as a new scan of `tenant`."""
     summary = check_scan_file(path, settings)
     scan = ScanRecord(id=new_id(), tenant=tenant, filename=display_name(filename),
-                      size_bytes=path.stat().st_size, sha256=digest or sha256_of(path),
+                      size_bytes=path.stat().st_size, sha256=digest or file_sha256(path),
                       format=summary["format"], points=int(summary["points"]),
                       stations=int(summary.get("stations", 1)), origin=origin, source=source,
                       inbox_key=inbox_key)

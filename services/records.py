@@ -117,12 +117,9 @@ class Records:
     def get_batch(self, tenant: str, batch_id: str) -> BatchRecord:
         return BatchRecord(**self.store.get_json(keys.batch_record(tenant, batch_id)))
 
-    def ids(self, prefix: str, suffix: str = "") -> list[str]:
+    def ids(self, prefix: str) -> list[str]:
         """Ids one level below a prefix, newest first."""
-        names = self.store.child_names(prefix)
-        if suffix:
-            names = [n[:-len(suffix)] for n in names if n.endswith(suffix)]
-        return sorted(names, reverse=True)
+        return sorted(self.store.child_names(prefix), reverse=True)
 
 
 def page(ids: list[str], load, limit: int, cursor: str | None, keep=lambda record: True):

@@ -124,18 +124,23 @@ def _check_path(path: Path) -> None:
         raise FileNotFoundError(f"scan file not found: {path}")
 
 
+def _as_scan_error(reader, path: Path, kind: str):
+    """A reader's or probe's result; the library errors a malformed file raises become one line."""
+    try:
+        return reader(path)
+    except ScanInputError:
+        raise
+    except (ValueError, OSError, EOFError, IndexError, KeyError) as error:
+        raise ScanInputError(f"{path.name}: not a readable {kind.upper()} file ({error})") from None
+
+
 def probe_scan(path: Path | str) -> dict:
     """format, points, stations, cheaply (headers where the format has them): what the service
     checks before queuing a job. Raises ScanInputError for an empty, corrupt or truncated file."""
     path = Path(path)
     _check_path(path)
     kind = detect_format(path)
-    try:
-        summary = FORMATS[kind].probe(path)
-    except ScanInputError:
-        raise
-    except (ValueError, OSError, EOFError, IndexError, KeyError) as error:
-        raise ScanInputError(f"{path.name}: not a readable {kind.upper()} file ({error})") from None
+    summary = _as_scan_error(FORMATS[kind].probe, path, kind)
     if summary["points"] <= 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
     return {"format": kind, **summary}
@@ -154,12 +159,7 @@ def read_scan(path: Path | str, max_points: int | None = None) -> Scan:
         summary = probe_scan(path)
         if summary["points"] > max_points:
             raise _over_limit(path, summary["points"], max_points)
-    try:
-        scan = FORMATS[kind].read(path)
-    except ScanInputError:
-        raise
-    except (ValueError, OSError, EOFError, IndexError, KeyError) as error:
-        raise ScanInputError(f"{path.name}: not a readable {kind.upper()} file ({error})") from None
+    scan = _as_scan_error(FORMATS[kind].read, path, kind)
     if len(scan) == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
     if max_points is not None and len(scan) > max_points:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import io
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -58,3 +59,17 @@ def integral_column(values: np.ndarray) -> np.ndarray:
             and np.abs(values).max() < 2 ** 53:
         return values.astype(np.int64)
     return values
+
+
+def check_record_count(path: Path, start: int, count: int, record_size: int | None) -> None:
+    """A header's point count against what the body can hold: fixed-size binary records by the
+    file's size, text rows (record_size None) by counting non-empty lines. Refuses a short file."""
+    if record_size is not None:
+        held = max(0, path.stat().st_size - start) // max(record_size, 1)
+    else:
+        with open(path, "rb") as handle:
+            handle.seek(start)
+            held = sum(1 for line in handle if line.strip())
+    if held < count:
+        raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
+                             f"{held} (truncated?)")

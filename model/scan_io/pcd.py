@@ -19,7 +19,7 @@ import numpy as np
 
 from model.errors import ScanInputError
 from model.scan_io import lzf
-from model.scan_io.numeric import parse_rows
+from model.scan_io.numeric import check_record_count, parse_rows
 from model.scan_io.pose import quaternion_matrix
 from model.scan_io.scan import Scan, Station
 from model.scan_io.table import Table, number_columns, with_virtual_field
@@ -176,19 +176,20 @@ def probe_pcd(path: Path) -> dict:
     lines, values, start = _header(head, path.name)
     dtype, count, _, _ = _layout(values, path.name)
     kind = values["DATA"][0].lower() if values["DATA"] else ""
-    size = path.stat().st_size - start
-    if kind == "binary" and size < count * dtype.itemsize:
-        raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
-                             f"{size // dtype.itemsize} (truncated?)")
-    if kind == "ascii":
+    if kind in ("binary", "ascii"):
+        check_record_count(path, start, count, dtype.itemsize if kind == "binary" else None)
+    if kind == "binary_compressed":
+        # The stream's own sizes, not a decompression (read_scan decompresses, once): a cut file
+        # is refused here, corrupt LZF data when the worker reads it.
         with open(path, "rb") as handle:
             handle.seek(start)
-            held = sum(1 for line in handle if line.strip())
-        if held < count:
-            raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
-                                 f"{held} (truncated?)")
-    if kind == "binary_compressed":
-        read_pcd(path)  # the size is known only after decompressing
+            sizes = handle.read(8)
+        if len(sizes) < 8:
+            raise ScanInputError(f"{path.name}: the compressed PCD data is cut off (truncated?)")
+        packed, unpacked = struct.unpack("<II", sizes)
+        if unpacked != count * dtype.itemsize or path.stat().st_size - start - 8 < packed:
+            raise ScanInputError(f"{path.name}: the compressed PCD data does not hold the {count} points the "
+                                 f"header promises (truncated?)")
     if count == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
     return {"points": count, "stations": 1}

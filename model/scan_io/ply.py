@@ -12,6 +12,7 @@ import numpy as np
 from plyfile import PlyData, PlyElement, PlyParseError
 
 from model.errors import ScanInputError
+from model.scan_io.numeric import check_record_count
 from model.scan_io.scan import Scan
 from model.scan_io.table import with_virtual_field
 
@@ -109,17 +110,10 @@ def probe_ply(path: Path) -> dict:
         raise ScanInputError(f"{path.name}: the PLY file has no vertex element")
     if count == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    size = path.stat().st_size - body
-    if encoding.startswith("binary") and fixed and size < count * record:
-        raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
-                             f"{size // max(record, 1)} (truncated?)")
+    if encoding.startswith("binary") and fixed:
+        check_record_count(path, body, count, record)
     if encoding == "ascii":
-        with open(path, "rb") as handle:
-            handle.seek(body)
-            held = sum(1 for line in handle if line.strip())
-        if held < count:
-            raise ScanInputError(f"{path.name}: the header promises {count} points but the file holds only "
-                                 f"{held} (truncated?)")
+        check_record_count(path, body, count, None)
     return {"points": count, "stations": 1}
 
 
