@@ -27,7 +27,9 @@ def card(path: Path | None) -> str:
              f"- network: preset `{net.name}`, channels {list(net.channels)}, layer group {net.layer_group}, "
              f"stem stride {net.stem_stride}, attention `{net.attention}`; {params:,} parameters",
              f"- refinement head: {head:,} parameters" if head else "- refinement head: none",
-             f"- map: {bundle.pipeline.height} x {bundle.pipeline.width}, L = {bundle.pipeline.num_layers}, "
+             f"- map: {bundle.pipeline.height} x {bundle.pipeline.width}, L = {bundle.pipeline.num_layers} "
+             f"({bundle.pipeline.layer_scheme}, d_i = {bundle.pipeline.ref_dists[0]:.1f} ... "
+             f"{bundle.pipeline.ref_dists[-1]:.0f} m), "
              f"normals `{bundle.pipeline.normals}`, unprojection `{bundle.pipeline.unprojection}`, "
              f"threshold {bundle.pipeline.threshold}",
              f"- training scans ({len(meta.get('train_scans', []))}): {kinds(meta.get('train_scans', []))}",

@@ -19,6 +19,9 @@ def register(subparsers) -> None:
     train.add_argument("--height", type=int, default=128, help="ERP rows (default 128)")
     train.add_argument("--width", type=int, default=256, help="ERP columns (default 256)")
     train.add_argument("--normals", default="gradient", choices=["pca", "gradient"])
+    train.add_argument("--layers", default="geometric", choices=["geometric", "uniform"],
+                       help="spacing of the L reference distances: geometric from 2 m to 160 m (default; "
+                            "finer near the scanner, where indoor ghosts are) or the paper's uniform 5 m")
     train.add_argument("--init", type=Path, help="start from this model file's network weights")
     train.add_argument("--steps", type=int, default=2000)
     train.add_argument("--name", default="vpr-cpu")
@@ -44,6 +47,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
                              "head learns to trust it")
     parser.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
     parser.add_argument("--refine-steps", type=int, default=1500)
+    parser.add_argument("--lr-schedule", default="cosine", choices=["cosine", "constant"],
+                        help="cosine: decay the learning rate to 5 %% of its start over the steps (default)")
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
     parser.add_argument("--cache-dir", type=Path,
                         help="where prepared maps are kept between runs (default: $XDG_CACHE_HOME/vpr/maps, "
@@ -127,8 +132,8 @@ def run_train(args: argparse.Namespace) -> int:
     network = VirtualPointNet(NetworkConfig.preset(args.preset))
     if args.init:
         network.load_state_dict(load_bundle(args.init).network.state_dict())
-    pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals)
-    config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps)
+    pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals, layer_scheme=args.layers)
+    config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps, lr_schedule=args.lr_schedule)
     return _fit(args, pipeline, network, config, args.name)
 
 
@@ -143,5 +148,5 @@ def run_finetune(args: argparse.Namespace) -> int:
     torch.manual_seed(0)
     base = load_bundle(args.model)
     base.network.train()
-    config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps)
+    config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps, lr_schedule=args.lr_schedule)
     return _fit(args, base.pipeline, base.network, config, args.name or f"{base.name}-finetuned")

@@ -12,7 +12,13 @@ class PipelineConfig(BaseModel):
     height: int = Field(256, description="ERP rows (elevation)")
     width: int = Field(512, description="ERP columns (azimuth)")
     num_layers: int = Field(32, description="L reference distances d_i = spacing * i")
-    layer_spacing: float = Field(5.0, description="metres between reference distances")
+    layer_spacing: float = Field(5.0, description="metres between reference distances (uniform scheme)")
+    # The paper spaces d_i uniformly (5 ... 160 m). Ghosts behind indoor glass lie a few metres
+    # behind real surfaces, where 5 m layers sample one return of many: geometric spacing from
+    # `first_layer_distance` to the same farthest distance raises what perfect cell labels reach
+    # from 0.90 to 0.95 F1 at 128 x 256 (docs/RESULTS.md, "Layer spacing").
+    layer_scheme: Literal["uniform", "geometric"] = Field("uniform", description="how d_i are spaced")
+    first_layer_distance: float = Field(2.0, gt=0.0, description="d_1 of the geometric scheme, metres")
     projection: Literal["layerwise", "interval"] = "layerwise"
     normals: Literal["pca", "gradient"] = "pca"
     paths: PathConfig = PathConfig()
@@ -26,6 +32,9 @@ class PipelineConfig(BaseModel):
     def ref_dists(self):
         import numpy as np
 
+        farthest = self.layer_spacing * self.num_layers
+        if self.layer_scheme == "geometric" and self.num_layers > 1:
+            return np.geomspace(self.first_layer_distance, farthest, self.num_layers)
         return self.layer_spacing * np.arange(1, self.num_layers + 1, dtype=np.float64)
 
     def check_grid(self, depth: int) -> None:
@@ -38,4 +47,7 @@ class PipelineConfig(BaseModel):
     def _positive(self):
         if self.height < 2 or self.width < 2 or self.num_layers < 1:
             raise ValueError("height, width and num_layers must be positive")
+        if self.layer_scheme == "geometric" and self.first_layer_distance >= self.layer_spacing * self.num_layers:
+            raise ValueError("first_layer_distance must be nearer than the farthest layer "
+                             "(layer_spacing x num_layers)")
         return self

@@ -10,12 +10,13 @@ goes to `record` (the CLI's JSON-lines file), or as a JSON line to `log` when th
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 import torch
@@ -38,6 +39,10 @@ from model.unprojection import cell_labels_from_points, sorted_point_layers, unp
 class TrainConfig(BaseModel):
     steps: int = 2000
     lr: float = 1e-4
+    # Cosine decay to lr * lr_final_ratio over `steps`: with one scan per step and a constant rate
+    # the validation F1 swung by 0.07 from one checkpoint to the next (docs/MODEL_CARD.md).
+    lr_schedule: Literal["constant", "cosine"] = "cosine"
+    lr_final_ratio: float = Field(0.05, ge=0.0, le=1.0)
     betas: tuple[float, float] = (0.9, 0.999)
     weight_decay: float = 0.2
     pos_weight: float | None = Field(4.0, description="weight of virtual cells in the BCE (None: Eq. 6 as is)")
@@ -212,6 +217,15 @@ def _record(entry: dict, record: Callable[[dict], None] | None, log: Callable[[s
         progress.report(entry)
 
 
+def learning_rate(config: TrainConfig, step: int) -> float:
+    """The rate of step `step` (0-based) under the configured schedule."""
+    if config.lr_schedule == "constant" or config.steps <= 1:
+        return config.lr
+    final = config.lr * config.lr_final_ratio
+    progress = min(step / (config.steps - 1), 1.0)
+    return final + 0.5 * (config.lr - final) * (1.0 + math.cos(math.pi * progress))
+
+
 def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val: list[Sample],
                   pipeline: PipelineConfig, config: TrainConfig, checkpoint: Path,
                   log: Callable[[str], None] = print, progress: Progress | None = None,
@@ -244,6 +258,8 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
     network.train()
     running, started = [], time.perf_counter()
     for step in range(start_step, config.steps):
+        for group in optimizer.param_groups:   # set from the step, so a resumed run continues the curve
+            group["lr"] = learning_rate(config, step)
         sample = train[int(rng.integers(len(train)))]
         features, paths, cells, valid = network_inputs(sample, rng.random() < config.flip_probability)
         loss = masked_bce(network(features, paths), cells, valid, config.pos_weight)

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Retrains the shipped default model (model/weights/default.pt) from nothing, as docs/MODEL_CARD.md
 # describes: ray-traced data, a first network on 48 scans, a second stage on 240 scans started from
-# it, the refinement head on 48 scans the network never saw. About 1.5 h on 2 CPU cores.
+# it (both with the paper's uniform 5 m layers and a constant learning rate, as they were run), a
+# third stage on the same 240 scans with geometric layers and a cosine-decaying rate, the refinement
+# head on 48 scans the network never saw. About 3 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +18,10 @@ $VPR synth -o "$DATA/refine" --kinds $kinds --count 8 --seed 40    # seeds 40-47
 $VPR synth -o "$DATA/val" --kinds $kinds --count 2 --seed 500      # validation
 $VPR synth -o "$DATA/test" --kinds $kinds --count 4 --seed 1000    # held-out test (docs/RESULTS.md)
 [ -f "$RUNS/cpu_v1.pt" ] || $VPR train --train "$DATA/train" --val "$DATA/val" -o "$RUNS/cpu_v1.pt" \
-    --steps 3000 --refine-steps 1500 --name vpr-cpu
-$VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" -o "$RUNS/cpu_v2.pt" \
-    --init "$RUNS/cpu_v1.pt" --steps 3000 --refine-steps 3000 --name vpr-cpu-v2
-.venv/bin/python scripts/select_default_rule.py   # rule + threshold by validation F1, installs it
+    --steps 3000 --refine-steps 1500 --name vpr-cpu --layers uniform --lr-schedule constant
+[ -f "$RUNS/cpu_v2.pt" ] || $VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" \
+    -o "$RUNS/cpu_v2.pt" --init "$RUNS/cpu_v1.pt" --steps 3000 --refine-steps 3000 --name vpr-cpu-v2 \
+    --layers uniform --lr-schedule constant
+$VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" -o "$RUNS/cpu_v3.pt" \
+    --init "$RUNS/cpu_v2.pt" --steps 7000 --refine-steps 3000 --name vpr-cpu-v3 --layers geometric
+.venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v3.pt"   # rule + threshold by validation F1, installs it

@@ -47,6 +47,7 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     bundle = load_bundle(trained)
     assert bundle.name == "tiny" and bundle.refinement is not None
     assert bundle.pipeline.unprojection == "refined" and bundle.metadata["steps"] == 3
+    assert bundle.pipeline.layer_scheme == "geometric" and bundle.metadata["train_config"]["lr_schedule"] == "cosine"
     assert set(bundle.metadata["validation"]) >= {"eq5", "nearest_sampled", "refined", "ceiling_eq5"}
 
     tuned = tmp_path / "tuned.pt"
@@ -58,6 +59,7 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     assert [json.loads(line)["step"] for line in result.stdout.splitlines()] == [2]
     adapted = load_bundle(tuned)
     assert adapted.name == "tiny-finetuned" and adapted.pipeline.height == 64
+    assert adapted.pipeline.layer_scheme == "geometric"   # a fine-tuned model keeps its map settings
     assert adapted.metadata["train_scans"] == ["room_b"]
 
 

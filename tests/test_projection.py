@@ -107,3 +107,23 @@ def test_pixel_statistics():
     members = (u == u[0]) & (v == v[0])
     assert m.t_min[pixel] == pytest.approx(r[members].min(), rel=1e-6)
     assert m.t_max[pixel] == pytest.approx(r[members].max(), rel=1e-6)
+
+
+def test_geometric_layers_span_the_same_ranges_and_separate_near_returns():
+    from model.config import PipelineConfig
+
+    uniform = PipelineConfig()
+    geometric = PipelineConfig(layer_scheme="geometric", first_layer_distance=2.0)
+    assert uniform.ref_dists[0] == 5.0 and uniform.ref_dists[-1] == 160.0
+    assert geometric.ref_dists[0] == pytest.approx(2.0) and geometric.ref_dists[-1] == pytest.approx(160.0)
+    assert geometric.ref_dists.size == 32 and np.all(np.diff(geometric.ref_dists) > 0)
+    with pytest.raises(ValueError, match="first_layer_distance"):
+        PipelineConfig(layer_scheme="geometric", first_layer_distance=200.0)
+    # A wall at 3 m and a ghost 1 m behind it on the same ray: 5 m layers sample only the ghost
+    # (nearest 5 m; the wall has no cell), geometric ones both.
+    points = np.array([[3.0, 0.0, 0.0], [4.0, 0.0, 0.0]])
+    sampled = {}
+    for name, config in (("uniform", uniform), ("geometric", geometric)):
+        layer_map = layerwise_nearest_map(points, 64, 128, config.ref_dists)
+        sampled[name] = set(layer_map.index[layer_map.valid].tolist())
+    assert sampled == {"uniform": {1}, "geometric": {0, 1}}

@@ -1,11 +1,13 @@
 """Training: flips that keep the geometry, learning on a small scene, checkpoints that resume."""
 import numpy as np
+import pytest
 import torch
 
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import prepare
-from model.training import Sample, TrainConfig, _flip_keys, network_inputs, network_sample, train_network
+from model.training import (Sample, TrainConfig, _flip_keys, learning_rate, network_inputs, network_sample,
+                            train_network)
 from model.unprojection import cell_labels_from_points
 from tests.conftest import mirror_room
 
@@ -70,3 +72,29 @@ def test_the_best_validated_network_is_kept(tmp_path):
     assert messages[-1].startswith(f"keeping the network of step {best['step']}")
     from model.training import validate
     assert validate(network, [full], PIPELINE)["f1"] == best["f1"]
+
+
+def test_the_learning_rate_follows_a_cosine_from_lr_to_its_final_share():
+    cosine = TrainConfig(steps=101, lr=1e-3, lr_final_ratio=0.1)
+    rates = [learning_rate(cosine, step) for step in range(101)]
+    assert rates[0] == pytest.approx(1e-3) and rates[-1] == pytest.approx(1e-4)
+    assert rates[50] == pytest.approx(0.5 * (1e-3 + 1e-4))
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    constant = cosine.model_copy(update={"lr_schedule": "constant"})
+    assert {learning_rate(constant, step) for step in range(101)} == {1e-3}
+
+
+def test_a_resumed_run_continues_the_schedule_where_it_stopped(tmp_path):
+    torch.manual_seed(0)
+    sample = network_sample(small_sample())
+    config = TrainConfig(steps=6, lr=1e-3, validate_every=3, checkpoint_every=3)
+    checkpoint = tmp_path / "state.ckpt"
+    train_network(VirtualPointNet(NetworkConfig.preset("cpu")), [sample], [], PIPELINE,
+                  config.model_copy(update={"steps": 3}), checkpoint, log=lambda m: None)
+    # Resumed with the full budget: the rate of step 6 is the full schedule's, not a restart's.
+    train_network(VirtualPointNet(NetworkConfig.preset("cpu")), [sample], [], PIPELINE, config, checkpoint,
+                  log=lambda m: None)
+    state = torch.load(checkpoint, weights_only=True)
+    assert state["step"] == 6
+    assert state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(learning_rate(config, 5))
+    assert learning_rate(config, 5) == pytest.approx(config.lr * config.lr_final_ratio)
