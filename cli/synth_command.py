@@ -2,6 +2,7 @@
 
     vpr synth -o data/synth --kinds street,office --count 100 --seed 0
     vpr synth -o data/synth --base my_scene.ply --count 20 --step 0.3
+    vpr synth -o data/synth --base my_scan.e57 --count 20
 
 Each scan is DIR/KIND_SEED.npy (N x 4 float32: x, y, z, label), .intensity.npy and .json.
 """
@@ -33,9 +34,10 @@ def register(subparsers) -> None:
                         help="first seed; scan i of a kind has seed S + i (default 0)")
     parser.add_argument("--step", type=float, default=None, metavar="DEG",
                         help="fixed angular step in degrees (default: random per scan, 0.15..0.5)")
-    parser.add_argument("--base", type=Path, default=None, metavar="SCENE.ply",
-                        help="also make --count scans of this triangle-mesh or point-cloud PLY with "
-                             "random glass and mirror rectangles inserted (the paper's procedure)")
+    parser.add_argument("--base", type=Path, default=None, metavar="SCENE",
+                        help="also make --count scans of this scene with random glass and mirror "
+                             "rectangles inserted (the paper's procedure): a triangle-mesh or point-cloud "
+                             "PLY, or a scan file (E57, LAS/LAZ, PTX, PCD, PTS, XYZ, NPY) as a point cloud")
     parser.set_defaults(func=run)
 
 

@@ -297,9 +297,10 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
                     points_per_scan: int, rng: np.random.Generator,
                     loader: SampleLoader | None = None,
                     progress: Progress | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Point features and labels from the frozen network; every virtual point of a scan is kept and
-    real points are subsampled to `points_per_scan` in all. Scans are prepared (or loaded from the
-    `loader`'s map cache) one at a time."""
+    """Point features, labels and weights from the frozen network, `points_per_scan` points a scan
+    at most: up to half of them virtual and the rest real, each class drawn uniformly and weighted
+    by (its points in the scan) / (points drawn), so the weighted sample has the scan's true class
+    balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time."""
     bundle = ModelBundle("refinement", pipeline, network).eval()
     loader = loader or SampleLoader(pipeline, network.config.path_levels, None)
     feats, labels = [], []
@@ -315,12 +316,16 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         point_labels = sample.labels[layer_map.order]
         virtual = np.flatnonzero(point_labels == 1)
         real = np.flatnonzero(point_labels == 0)
-        take_real = rng.choice(real, size=min(real.size, max(points_per_scan - virtual.size, 0)), replace=False)
-        chosen = np.concatenate([virtual, take_real])
+        # Both classes are sampled: keeping every virtual point first left no room for real ones in
+        # scans with more ghosts than points_per_scan (dense streets), and the head learned that a
+        # dense scan is all ghosts.
+        take_virtual = rng.choice(virtual, size=min(virtual.size, points_per_scan // 2), replace=False)
+        take_real = rng.choice(real, size=min(real.size, points_per_scan - take_virtual.size), replace=False)
+        chosen = np.concatenate([take_virtual, take_real])
         all_feats = point_features(layer_map, layers, prob, cell_feats)
         feats.append(all_feats[chosen])
-        # Real points were subsampled: weight them back up so the head learns the true prior.
-        weight = np.concatenate([np.ones(virtual.size), np.full(take_real.size, real.size / max(take_real.size, 1))])
+        weight = np.concatenate([np.full(take_virtual.size, virtual.size / max(take_virtual.size, 1)),
+                                 np.full(take_real.size, real.size / max(take_real.size, 1))])
         labels.append(np.stack([point_labels[chosen], weight], axis=1))
     if progress is not None:
         progress.update(len(paths))

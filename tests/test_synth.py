@@ -16,6 +16,7 @@ from model.synth import (SCENE_KINDS, ScannerParams, ScannerRanges, SceneBuilder
 from model.synth.echoes import merge_close_returns
 from model.synth.primitives import box, rectangle
 from model.synth.raytrace import reflect
+from tests.conftest import real_fixtures_dir
 
 # A noise-free scanner: exact geometry, every return detected.
 EXACT = ScannerParams(step_deg=1.0, jitter_deg=0.0, range_noise_a=0.0, range_noise_b=0.0,
@@ -336,3 +337,17 @@ def test_cli_base_scene(tmp_path):
     missing = parser.parse_args(["synth", "-o", str(tmp_path / "out"), "--base", str(tmp_path / "nope.ply")])
     with pytest.raises(ScanInputError, match="does not exist"):
         missing.func(missing)
+
+
+def test_a_real_scan_file_is_a_base_scene(tmp_path):
+    # The real plant-room E57 (a scan in its sensor frame): its points become splats around the
+    # file's own origin, and the inserted reflectors give ghosts in the ray-traced scan.
+    real = real_fixtures_dir()
+    base = load_base(real / "pumpAVisualReferenceImage.e57")
+    assert base.from_points and base.origin == (0.0, 0.0, 0.0)
+    assert len(base.triangles) == 2 * 155_201
+    scans = [generate_scan_from_base(base, seed, ScannerParams(step_deg=0.5), randomize_scanner=False)
+             for seed in range(3)]
+    assert sum(scan.virtual_count for scan in scans) > 0
+    with pytest.raises(ScanInputError, match="corrupt_crc.e57"):
+        load_base(real / "corrupt_crc.e57")

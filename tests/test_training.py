@@ -98,3 +98,22 @@ def test_a_resumed_run_continues_the_schedule_where_it_stopped(tmp_path):
     assert state["step"] == 6
     assert state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(learning_rate(config, 5))
     assert learning_rate(config, 5) == pytest.approx(config.lr * config.lr_final_ratio)
+
+
+def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_balance(tmp_path):
+    from model.training import refinement_data
+
+    points, labels = mirror_room()
+    path = tmp_path / "room.npy"
+    np.save(path, np.column_stack([points, labels]).astype(np.float32))
+    per_scan = 200   # fewer than the room's ghosts: real points must still be drawn
+    assert labels.sum() > per_scan
+    torch.manual_seed(0)
+    network = VirtualPointNet(NetworkConfig.preset("cpu"))
+    feats, target = refinement_data(network, [path], PIPELINE, per_scan, np.random.default_rng(0))
+    drawn, weight = target[:, 0].numpy(), target[:, 1].numpy()
+    assert feats.shape[0] == per_scan
+    assert (drawn == 1).sum() == per_scan // 2 and (drawn == 0).sum() == per_scan - per_scan // 2
+    kept_labels = labels[prepare(points, PIPELINE, LEVELS).layer_map.order]   # the points the map keeps
+    assert weight[drawn == 1].sum() == pytest.approx(kept_labels.sum())
+    assert weight[drawn == 0].sum() == pytest.approx(kept_labels.size - kept_labels.sum())

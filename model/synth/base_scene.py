@@ -1,8 +1,8 @@
 """The paper's own procedure on a user's scene: a base mesh (or point cloud) with random planar
 reflectors inserted in view of the scanner.
 
-`load_base` reads a PLY once: a triangle mesh is used as is; a point cloud is turned into tiny
-square splats (two triangles per point, sized from the local point spacing, oriented by the file's
+`load_base` reads a PLY once (or any scan file `vpr clean` reads: E57, LAS/LAZ, PTX, PCD, PTS, XYZ,
+NPY, as a point cloud): a triangle mesh is used as is; a point cloud is turned into tiny square splats (two triangles per point, sized from the local point spacing, oriented by the file's
 normals or else facing the scanner). `from_base(base, rng)` then inserts 1-4 random rectangles of
 glass, tinted glass, mirror or polished metal (or a horizontal water sheet) where the scanner sees
 them, and returns the `Scene`.
@@ -38,46 +38,73 @@ class BaseGeometry:
 
 
 def load_base(path: str | Path, origin=None) -> BaseGeometry:
-    """Read a triangle-mesh or point-cloud PLY and move it into the scanner frame.
+    """Read a triangle-mesh or point-cloud PLY, or any scan file as a point cloud, and move it into
+    the scanner frame.
 
-    origin: the scanner position in the file's coordinates. By default the file's own origin when
-    it lies inside the scene's horizontal extent (a scan in its sensor frame), else the horizontal
-    centre of the scene, SCANNER_HEIGHT above the ground found there.
+    origin: the scanner position in the file's coordinates. By default, for a scan file of one
+    station, where its sensor stood; else the file's own origin when it lies inside the scene's
+    horizontal extent (a scan in its sensor frame), else the horizontal centre of the scene,
+    SCANNER_HEIGHT above the ground found there.
     """
     path = Path(path)
     if not path.is_file():
         raise ScanInputError(f"base scene {str(path)!r} does not exist or is not a file; "
-                             "give a triangle-mesh or point-cloud .ply")
-    if path.suffix.lower() != ".ply":
-        raise ScanInputError(f"base scene {path.name!r} is not a .ply file; convert it to PLY "
-                             "(a triangle mesh, or a point cloud) first")
-    mesh = o3d.io.read_triangle_mesh(str(path)) if _ply_face_count(path) > 0 else None
-    if mesh is not None and len(mesh.triangles) > 0:
-        vertices = np.asarray(mesh.vertices, np.float64)
-        triangles = np.asarray(mesh.triangles, np.int64)
-        from_points = False
+                             "give a triangle-mesh or point-cloud .ply, or a scan file")
+    if path.suffix.lower() == ".ply":
+        mesh, points, normals = _read_ply(path)
     else:
-        cloud = o3d.io.read_point_cloud(str(path))
-        if len(cloud.points) == 0:
-            raise ScanInputError(f"base scene {path.name!r} holds neither triangles nor points "
-                                 "(unreadable or empty PLY); give a mesh or point-cloud .ply")
-        if len(cloud.points) > MAX_SPLAT_POINTS:
-            extent = cloud.get_max_bound() - cloud.get_min_bound()
-            voxel = float(np.sqrt(np.prod(np.sort(extent)[1:]) / MAX_SPLAT_POINTS)) or 0.01
-            cloud = cloud.voxel_down_sample(voxel)
-        points = np.asarray(cloud.points, np.float64)
-        normals = np.asarray(cloud.normals, np.float64) if cloud.has_normals() else None
-        from_points = True
-    if not np.all(np.isfinite(vertices if not from_points else points)):
+        mesh, normals = None, None
+        points, sensor = _read_scan_points(path)
+        origin = sensor if origin is None else origin
+    if mesh is None:
+        points, normals = _thin(points, normals)
+    coordinates = points if mesh is None else mesh[0]
+    if not np.all(np.isfinite(coordinates)):
         raise ScanInputError(f"base scene {path.name!r} has non-finite coordinates")
-    coordinates = points if from_points else vertices
     origin = np.asarray(_default_origin(coordinates) if origin is None else origin, np.float64)
-    if from_points:
+    if mesh is None:
         vertices, triangles = splat_points(points - origin, normals)
     else:
-        vertices = vertices - origin
+        vertices, triangles = mesh[0] - origin, mesh[1]
     return BaseGeometry(vertices=vertices, triangles=triangles, source=path.name,
-                        from_points=from_points, origin=tuple(float(c) for c in origin))
+                        from_points=mesh is None, origin=tuple(float(c) for c in origin))
+
+
+def _read_ply(path: Path):
+    """((vertices, triangles) or None, points, normals) of a mesh or point-cloud PLY."""
+    mesh = o3d.io.read_triangle_mesh(str(path)) if _ply_face_count(path) > 0 else None
+    if mesh is not None and len(mesh.triangles) > 0:
+        return (np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)), None, None
+    cloud = o3d.io.read_point_cloud(str(path))
+    if len(cloud.points) == 0:
+        raise ScanInputError(f"base scene {path.name!r} holds neither triangles nor points "
+                             "(unreadable or empty PLY); give a mesh or point-cloud .ply")
+    normals = np.asarray(cloud.normals, np.float64) if cloud.has_normals() else None
+    return None, np.asarray(cloud.points, np.float64), normals
+
+
+def _read_scan_points(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """The points every station of a scan file holds (E57, LAS/LAZ, PTX, ...; the readers' own
+    errors name what is wrong with the file), and the sensor's position if there is one station."""
+    from model.scan_io.formats import read_scan, seen_index
+
+    scan = read_scan(path)
+    stations = scan.station_list()
+    sensor = np.asarray(stations[0].translation, np.float64) if len(stations) == 1 else None
+    return np.asarray(scan.points[seen_index(scan)], np.float64), sensor
+
+
+def _thin(points: np.ndarray, normals: np.ndarray | None):
+    """Clouds above MAX_SPLAT_POINTS are voxel-downsampled: every point becomes two triangles."""
+    if len(points) <= MAX_SPLAT_POINTS:
+        return points, normals
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if normals is not None:
+        cloud.normals = o3d.utility.Vector3dVector(normals)
+    extent = cloud.get_max_bound() - cloud.get_min_bound()
+    voxel = float(np.sqrt(np.prod(np.sort(extent)[1:]) / MAX_SPLAT_POINTS)) or 0.01
+    cloud = cloud.voxel_down_sample(voxel)
+    return np.asarray(cloud.points, np.float64), (np.asarray(cloud.normals, np.float64) if normals is not None else None)
 
 
 def splat_points(points: np.ndarray, normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
