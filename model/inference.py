@@ -11,7 +11,9 @@ from model.unprojection import (
     scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
 
 
-REFINE_CHUNK = 1 << 20
+# Points per refinement chunk: measured on 1M points, 64k-point chunks (14 MB of features, in
+# cache) ran 0.64 s, 1M-point ones 1.3-1.9 s.
+REFINE_CHUNK = 1 << 16
 
 
 @torch.inference_mode()
@@ -39,11 +41,12 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     if rule == "refined":
         if bundle.refinement is None:
             raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
-        layers = sorted_point_layers(layer_map)
-        sorted_scores = np.empty(layers.pixel.size, dtype=np.float32)
-        # In chunks: the point features are ~50 floats a point, 2 GB for a 10M-point scan at once.
-        for start in range(0, layers.pixel.size, REFINE_CHUNK):
-            part = layers.slice(start, start + REFINE_CHUNK)
+        count = layer_map.order.size
+        sorted_scores = np.empty(count, dtype=np.float32)
+        # In chunks: the point features are ~50 floats a point, 2 GB for a 10M-point scan at once,
+        # and the per-point layer bookkeeping another 0.7 GB.
+        for start in range(0, count, REFINE_CHUNK):
+            part = sorted_point_layers(layer_map, start, start + REFINE_CHUNK)
             feats = point_features(layer_map, part, prob, cell_feats)
             sorted_scores[start:start + REFINE_CHUNK] = torch.sigmoid(
                 bundle.refinement(torch.from_numpy(feats))).numpy()

@@ -34,14 +34,16 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     group: a point reads the token of its nearest sampled layer), or None.
     """
     num_layers, h, w = prob.shape
-    flat_prob = prob.reshape(num_layers, -1)
-    flat_rng = layer_map.ranges.reshape(num_layers, -1)
-    flat_valid = layer_map.valid.reshape(num_layers, -1)
+    hw = h * w
+    # Gathers by flat index (layer * H * W + pixel) into the raveled maps: np.take on one index
+    # array is several times faster than 2-D fancy indexing, and each index serves three maps.
+    flat_prob, flat_rng, flat_valid = prob.ravel(), layer_map.ranges.ravel(), layer_map.valid.ravel()
     pix, rng = layers.pixel, layers.range
     t_min = layer_map.t_min.reshape(-1)[pix]
     t_max = layer_map.t_max.reshape(-1)[pix]
-    below = np.clip(layers.below, 0, num_layers - 1)
-    above = np.clip(layers.above, 0, num_layers - 1)
+    below = np.clip(layers.below, 0, num_layers - 1) * hw + pix
+    above = np.clip(layers.above, 0, num_layers - 1) * hw + pix
+    eq5 = layers.eq5 * hw + pix
     has_below = (layers.below >= 0).astype(np.float32)
     has_above = (layers.above < num_layers).astype(np.float32)
 
@@ -52,24 +54,25 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
         np.log1p(layer_map.count.reshape(-1)[pix]) / 3.0,
         (layers.own_count > 0).astype(np.float32),
         own_layer_mean(layer_map, prob, layers),
-        _clip_gap(np.abs(flat_rng[layers.nearest, pix] - rng)),
-        flat_prob[layers.eq5, pix],
-        _clip_gap(flat_rng[layers.eq5, pix] - rng),
-        has_below * flat_prob[below, pix],
-        has_below * _clip_gap(rng - flat_rng[below, pix]),
-        has_above * flat_prob[above, pix],
-        has_above * _clip_gap(flat_rng[above, pix] - rng),
-        flat_prob[:, pix].max(axis=0),
+        _clip_gap(np.abs(flat_rng.take(layers.nearest * hw + pix) - rng)),
+        flat_prob.take(eq5),
+        _clip_gap(flat_rng.take(eq5) - rng),
+        has_below * flat_prob.take(below),
+        has_below * _clip_gap(rng - flat_rng.take(below)),
+        has_above * flat_prob.take(above),
+        has_above * _clip_gap(flat_rng.take(above) - rng),
+        prob.max(axis=0).reshape(-1).take(pix),   # the pixel's most likely layer
     ]
     u, v = pix % w, pix // w
+    eq5_layer_start = layers.eq5 * hw
     for du, dv in NEIGHBOUR_OFFSETS:
         nv = v + dv
         inside = (nv >= 0) & (nv < h)
-        nb = np.clip(nv, 0, h - 1) * w + (u + du) % w
-        ok = inside & flat_valid[layers.eq5, nb]
+        nb = eq5_layer_start + np.clip(nv, 0, h - 1) * w + (u + du) % w
+        ok = inside & flat_valid.take(nb)
         columns += [ok.astype(np.float32),
-                    ok * flat_prob[layers.eq5, nb],
-                    ok * _clip_gap(flat_rng[layers.eq5, nb] - rng)]
+                    ok * flat_prob.take(nb),
+                    ok * _clip_gap(flat_rng.take(nb) - rng)]
     extra = 0 if cell_features is None else cell_features.shape[-1]
     # Filled feature-major (each column a contiguous row) and handed over transposed: stacking
     # 40-odd columns point-major is a strided copy that cost more than computing them.

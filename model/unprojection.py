@@ -39,17 +39,15 @@ class SortedPointLayers:
     above: np.ndarray        # (M,) the layer sampling the nearest return behind (L: none)
     eq5: np.ndarray          # (M,) Eq. 5 layer
 
-    def slice(self, start: int, stop: int) -> "SortedPointLayers":
-        """The same fields for sorted points start:stop (views, no copies)."""
-        return SortedPointLayers(**{name: getattr(self, name)[start:stop] for name in self.__dataclass_fields__})
 
-
-def sorted_point_layers(layer_map: LayerMap) -> SortedPointLayers:
-    order = layer_map.order
+def sorted_point_layers(layer_map: LayerMap, start: int = 0, stop: int | None = None) -> SortedPointLayers:
+    """The fields for sorted points start:stop (default all). A chunk at a time keeps a 10M-point
+    scan from holding eight more int64 arrays of 10M values."""
+    order = layer_map.order[start:stop]
     num_layers = layer_map.num_layers
-    pixel = layer_map.sorted_pixel
+    pixel = layer_map.sorted_pixel[start:stop]
     rng = layer_map.projection.ranges[order]
-    first, count = layer_map.first_layer, layer_map.layer_count
+    first, count = layer_map.first_layer[start:stop], layer_map.layer_count[start:stop]
     below = first - 1
     above = first + count
     flat = layer_map.ranges.reshape(num_layers, -1)
