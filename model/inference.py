@@ -14,6 +14,15 @@ from model.unprojection import (
 # Points per refinement chunk: measured on 1M points, 64k-point chunks (14 MB of features, in
 # cache) ran 0.64 s, 1M-point ones 1.3-1.9 s.
 REFINE_CHUNK = 1 << 16
+REFINE_GATE = 0.02
+
+
+def neighbourhood_max(image: np.ndarray) -> np.ndarray:
+    """3 x 3 maximum of an (H, W) map; the azimuth (width) wraps around, the elevation does not."""
+    rows = image.copy()
+    rows[1:] = np.maximum(rows[1:], image[:-1])
+    rows[:-1] = np.maximum(rows[:-1], image[1:])
+    return np.maximum(rows, np.maximum(np.roll(rows, 1, axis=1), np.roll(rows, -1, axis=1)))
 
 
 @torch.inference_mode()
@@ -41,14 +50,18 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     if rule == "refined":
         if bundle.refinement is None:
             raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
-        count = layer_map.order.size
-        sorted_scores = np.empty(count, dtype=np.float32)
-        # In chunks: the point features are ~50 floats a point, 2 GB for a 10M-point scan at once,
-        # and the per-point layer bookkeeping another 0.7 GB.
-        for start in range(0, count, REFINE_CHUNK):
-            part = sorted_point_layers(layer_map, start, start + REFINE_CHUNK)
-            feats = point_features(layer_map, part, prob, cell_feats)
-            sorted_scores[start:start + REFINE_CHUNK] = torch.sigmoid(
-                bundle.refinement(torch.from_numpy(feats))).numpy()
+        # Only points near a likely ghost go through the head: a point whose pixel and eight
+        # neighbours have no cell at REFINE_GATE or above keeps that neighbourhood's highest cell
+        # probability as its score (below the gate, so below any sensible threshold). Most of
+        # a scan is such points, and the head's ~50 features a point are what it costs.
+        nearby = neighbourhood_max(prob.max(axis=0)).reshape(-1)
+        sorted_scores = nearby[layer_map.sorted_pixel]
+        candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
+        # In chunks: the point features for a 10M-point scan at once would be 2 GB, and the
+        # per-point layer bookkeeping another 0.7 GB.
+        for start in range(0, candidates.size, REFINE_CHUNK):
+            positions = candidates[start:start + REFINE_CHUNK]
+            feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats)
+            sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
         return scatter_to_input(layer_map, sorted_scores)
     raise ValueError(f"unknown unprojection rule {rule!r}")

@@ -40,14 +40,14 @@ class SortedPointLayers:
     eq5: np.ndarray          # (M,) Eq. 5 layer
 
 
-def sorted_point_layers(layer_map: LayerMap, start: int = 0, stop: int | None = None) -> SortedPointLayers:
-    """The fields for sorted points start:stop (default all). A chunk at a time keeps a 10M-point
-    scan from holding eight more int64 arrays of 10M values."""
-    order = layer_map.order[start:stop]
+def sorted_point_layers(layer_map: LayerMap, positions: slice | np.ndarray = slice(None)) -> SortedPointLayers:
+    """The fields for the sorted points at `positions` (a slice or an index array; default all). A
+    chunk at a time keeps a 10M-point scan from holding eight more int64 arrays of 10M values."""
+    order = layer_map.order[positions]
     num_layers = layer_map.num_layers
-    pixel = layer_map.sorted_pixel[start:stop]
+    pixel = layer_map.sorted_pixel[positions]
     rng = layer_map.projection.ranges[order]
-    first, count = layer_map.first_layer[start:stop], layer_map.layer_count[start:stop]
+    first, count = layer_map.first_layer[positions], layer_map.layer_count[positions]
     below = first - 1
     above = first + count
     flat = layer_map.ranges.reshape(num_layers, -1)

@@ -44,3 +44,32 @@ def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path):
     a = inference.predict_cells(bundle, prepared)[0]
     b = inference.predict_cells(loaded, prepared)[0]
     assert np.array_equal(a, b)
+
+
+def test_neighbourhood_max_wraps_in_azimuth_not_in_elevation():
+    image = np.zeros((4, 6), dtype=np.float32)
+    image[0, 0] = 1.0
+    near = inference.neighbourhood_max(image)
+    assert near[0, 0] == near[1, 0] == near[0, 1] == near[0, 5] == near[1, 5] == 1.0   # across the seam
+    assert near[3, 0] == 0.0 and near[2, 0] == 0.0 and near[0, 2] == 0.0              # no wrap in rows
+
+
+def test_the_gate_only_skips_points_far_from_any_likely_ghost(monkeypatch):
+    bundle = plumbing_bundle()
+    points, _ = mirror_room()
+    prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+    prob, cell_feats = inference.predict_cells(bundle, prepared)
+    monkeypatch.setattr(inference, "REFINE_GATE", 0.0)            # every point through the head
+    ungated = inference.score_points(bundle, prepared, prob, cell_feats, "refined")
+    layer_map = prepared.layer_map
+    nearby = np.zeros(len(points), dtype=np.float32)
+    nearby[layer_map.order] = inference.neighbourhood_max(prob.max(axis=0)).reshape(-1)[layer_map.sorted_pixel]
+    gate = float(np.median(nearby[layer_map.order]))             # half the points skip the head
+    monkeypatch.setattr(inference, "REFINE_GATE", gate)
+    gated = inference.score_points(bundle, prepared, prob, cell_feats, "refined")
+    through = np.zeros(len(points), dtype=bool)
+    through[layer_map.order] = nearby[layer_map.order] >= gate
+    assert 0 < through.sum() < layer_map.order.size
+    assert np.array_equal(gated[through], ungated[through])
+    skipped = ~through & np.isin(np.arange(len(points)), layer_map.order)
+    assert np.array_equal(gated[skipped], nearby[skipped]) and (gated[skipped] < gate).all()
