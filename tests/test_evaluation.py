@@ -61,3 +61,15 @@ def test_vpr_evaluate_on_text_and_npy(tmp_path):
     assert set(figures["per_scan"]["symmetry"]) == {"room.npy", "room.txt"}
     assert figures["pooled"]["symmetry"]["points"] == 2 * len(points)
     assert (tmp_path / "pr.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_symmetry_baseline_gives_the_same_scores_on_every_run():
+    # RANSAC samples at random: unseeded, two runs on this office scan differed in 533 points.
+    import open3d as o3d
+
+    from model.synth import generate_scan
+
+    points = generate_scan("office", 1001).points.astype(np.float64)
+    first = symmetry_scores(points)
+    o3d.utility.random.seed(12345)   # whatever the global generator did before
+    assert np.array_equal(symmetry_scores(points), first)

@@ -28,6 +28,7 @@ class SymmetryConfig:
     min_inliers: int = 200
     support_radius: float = 0.3   # a crossing counts only this close to a plane's inliers
     match_distance: float = 0.15  # a mirrored return is virtual if a real point lies this close
+    seed: int = 0                 # RANSAC's sampling: the same scan gives the same scores
 
 
 def symmetry_scores(points: np.ndarray, config: SymmetryConfig = SymmetryConfig()) -> np.ndarray:
@@ -51,6 +52,7 @@ def symmetry_scores(points: np.ndarray, config: SymmetryConfig = SymmetryConfig(
     first_returns = order[first]
     real_tree = cKDTree(points[first_returns])
     remaining = points[candidates]
+    o3d.utility.random.seed(config.seed)   # unseeded, two runs on one scan differed by 0.01 pooled F1
     for _ in range(config.max_planes):
         if len(remaining) < config.min_inliers:
             break
