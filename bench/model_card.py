@@ -11,10 +11,11 @@ from collections import Counter
 from pathlib import Path
 
 from model.checkpoint import load_bundle
+from model.synth.writer import scan_kind
 
 
 def kinds(names: list[str]) -> str:
-    counts = Counter(name.rsplit("_", 1)[0] for name in names)
+    counts = Counter(scan_kind(name) for name in names)
     return ", ".join(f"{kind} {n}" for kind, n in sorted(counts.items()))
 
 

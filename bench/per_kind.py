@@ -12,24 +12,23 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-
-def kind_of(scan_name: str) -> str:
-    return Path(scan_name).stem.rsplit("_", 1)[0]
+from model.evaluation import metrics_from_counts
+from model.synth.writer import scan_kind
 
 
 def per_kind(per_scan: dict[str, dict]) -> dict[str, dict]:
-    totals: dict[str, dict] = defaultdict(lambda: {"points": 0, "tp": 0, "fp": 0, "fn": 0})
+    totals: dict[str, dict] = defaultdict(lambda: {"tp": 0, "fp": 0, "fn": 0, "points": 0})
     for name, metrics in per_scan.items():
-        total = totals[kind_of(name)]
+        total = totals[scan_kind(name)]
         for key in total:
             total[key] += metrics[key]
-    return dict(totals)
+    return {kind: metrics_from_counts(**total) for kind, total in totals.items()}
 
 
-def cell(total: dict) -> str:
-    if total["tp"] + total["fn"] == 0:   # no ghost in these scans: what is lost is all real
-        return f"{total['fp'] / max(total['points'], 1):.2%} lost"
-    return f"{2 * total['tp'] / max(2 * total['tp'] + total['fp'] + total['fn'], 1):.3f}"
+def cell(metrics: dict) -> str:
+    if metrics["virtual"] == 0:   # no ghost in these scans: what is lost is all real
+        return f"{metrics['real_removed_share']:.2%} lost"
+    return f"{metrics['f1']:.3f}"
 
 
 def main() -> None:

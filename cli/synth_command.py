@@ -16,6 +16,7 @@ from pathlib import Path
 from model.errors import ScanInputError
 from model.synth import (BASE_KIND, SCENE_KINDS, ScannerRanges, generate_scan, generate_scan_from_base,
                          load_base, write_3drn)
+from model.synth.writer import scan_stem
 
 
 def register(subparsers) -> None:
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             scan = generate_scan_from_base(base, seed, ranges=ranges)
         else:
             scan = generate_scan(kind, seed, ranges=ranges)
-        write_3drn(scan, args.output / f"{kind}_{seed:06d}")
+        write_3drn(scan, args.output / scan_stem(kind, seed))
         points += len(scan)
         virtual += scan.virtual_count
         print(f"[{number}/{len(jobs)}] {kind} seed {seed}: {len(scan):,} points, "

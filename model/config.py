@@ -29,12 +29,16 @@ class PipelineConfig(BaseModel):
     normal_outliers: float = Field(0.0, ge=0.0, le=1.0, description="share of normals tilted 30-50 degrees")
 
     @property
+    def farthest_layer_distance(self) -> float:
+        """d_L, the same in both schemes: layer_spacing x num_layers (160 m by default)."""
+        return self.layer_spacing * self.num_layers
+
+    @property
     def ref_dists(self):
         import numpy as np
 
-        farthest = self.layer_spacing * self.num_layers
         if self.layer_scheme == "geometric" and self.num_layers > 1:
-            return np.geomspace(self.first_layer_distance, farthest, self.num_layers)
+            return np.geomspace(self.first_layer_distance, self.farthest_layer_distance, self.num_layers)
         return self.layer_spacing * np.arange(1, self.num_layers + 1, dtype=np.float64)
 
     def check_grid(self, depth: int) -> None:
@@ -47,7 +51,7 @@ class PipelineConfig(BaseModel):
     def _positive(self):
         if self.height < 2 or self.width < 2 or self.num_layers < 1:
             raise ValueError("height, width and num_layers must be positive")
-        if self.layer_scheme == "geometric" and self.first_layer_distance >= self.layer_spacing * self.num_layers:
+        if self.layer_scheme == "geometric" and self.first_layer_distance >= self.farthest_layer_distance:
             raise ValueError("first_layer_distance must be nearer than the farthest layer "
                              "(layer_spacing x num_layers)")
         return self

@@ -14,11 +14,16 @@ def point_metrics(labels: np.ndarray, predicted: np.ndarray) -> dict:
     tp = int((labels & predicted).sum())
     fp = int((~labels & predicted).sum())
     fn = int((labels & ~predicted).sum())
+    return metrics_from_counts(tp, fp, fn, int(labels.size))
+
+
+def metrics_from_counts(tp: int, fp: int, fn: int, points: int) -> dict:
+    """`point_metrics` from its counts (e.g. summed over several scans)."""
     precision = tp / (tp + fp) if tp + fp else (1.0 if fn == 0 else 0.0)
     recall = tp / (tp + fn) if tp + fn else 1.0
     f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    real = int((~labels).sum())
-    return {"points": int(labels.size), "virtual": int(labels.sum()), "removed": int(predicted.sum()),
+    real = points - tp - fn
+    return {"points": points, "virtual": tp + fn, "removed": tp + fp,
             "precision": precision, "recall": recall, "f1": f1, "tp": tp, "fp": fp, "fn": fn,
             "real_removed_share": fp / real if real else 0.0}
 

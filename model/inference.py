@@ -6,7 +6,7 @@ import torch
 
 from model.checkpoint import ModelBundle
 from model.prepare import PreparedMap, batch_csr
-from model.refinement import point_features
+from model.refinement import MapTables, point_features
 from model.unprojection import (
     scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
 
@@ -54,14 +54,15 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         # neighbours have no cell at REFINE_GATE or above keeps that neighbourhood's highest cell
         # probability as its score (below the gate, so below any sensible threshold). Most of
         # a scan is such points, and the head's ~50 features a point are what it costs.
-        nearby = neighbourhood_max(prob.max(axis=0)).reshape(-1)
+        tables = MapTables.of(prob)
+        nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
         sorted_scores = nearby[layer_map.sorted_pixel]
         candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
         # In chunks: the point features for a 10M-point scan at once would be 2 GB, and the
         # per-point layer bookkeeping another 0.7 GB.
         for start in range(0, candidates.size, REFINE_CHUNK):
             positions = candidates[start:start + REFINE_CHUNK]
-            feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats)
+            feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables)
             sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
         return scatter_to_input(layer_map, sorted_scores)
     raise ValueError(f"unknown unprojection rule {rule!r}")

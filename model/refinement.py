@@ -9,12 +9,14 @@ It is trained on per-point labels with the network frozen.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from torch import nn
 
 from model.projection import LayerMap
-from model.unprojection import SortedPointLayers, own_layer_mean
+from model.unprojection import SortedPointLayers, layer_cumsum, own_layer_mean
 
 NEIGHBOUR_OFFSETS = [(du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1) if (du, dv) != (0, 0)]
 GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
@@ -25,14 +27,29 @@ def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
     return np.tanh(np.nan_to_num(gap, posinf=1e3, neginf=-1e3) / scale)
 
 
+@dataclass(frozen=True)
+class MapTables:
+    """Per-map arrays every point reads: the layers' running sums and each pixel's highest cell.
+    Computed once per map by a caller that scores it in chunks."""
+
+    cumulative: np.ndarray   # (L + 1, H * W), layer_cumsum(prob)
+    pixel_max: np.ndarray    # (H * W,)
+
+    @classmethod
+    def of(cls, prob: np.ndarray) -> "MapTables":
+        return cls(layer_cumsum(prob), prob.max(axis=0).reshape(-1))
+
+
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
-                   cell_features: np.ndarray | None = None) -> np.ndarray:
+                   cell_features: np.ndarray | None = None, tables: MapTables | None = None) -> np.ndarray:
     """(M, GEOMETRY_FEATURES + C) float32 features for the kept points, in the map's sorted order
     (a transposed view of a feature-major array).
 
     `prob` is (L, H, W); `cell_features` (T, H, W, C) the network's last tokens (T = L / layer
-    group: a point reads the token of its nearest sampled layer), or None.
+    group: a point reads the token of its nearest sampled layer), or None; `tables` the map's
+    MapTables (computed here when not given).
     """
+    tables = tables or MapTables.of(prob)
     num_layers, h, w = prob.shape
     hw = h * w
     # Gathers by flat index (layer * H * W + pixel) into the raveled maps: np.take on one index
@@ -43,7 +60,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     t_max = layer_map.t_max.reshape(-1)[pix]
     below = np.clip(layers.below, 0, num_layers - 1) * hw + pix
     above = np.clip(layers.above, 0, num_layers - 1) * hw + pix
-    eq5 = layers.eq5 * hw + pix
+    eq5_layer_start = layers.eq5 * hw
+    eq5 = eq5_layer_start + pix
     has_below = (layers.below >= 0).astype(np.float32)
     has_above = (layers.above < num_layers).astype(np.float32)
 
@@ -53,7 +71,7 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
         _clip_gap(t_max - rng, 10.0),
         np.log1p(layer_map.count.reshape(-1)[pix]) / 3.0,
         (layers.own_count > 0).astype(np.float32),
-        own_layer_mean(layer_map, prob, layers),
+        own_layer_mean(layer_map, prob, layers, tables.cumulative),
         _clip_gap(np.abs(flat_rng.take(layers.nearest * hw + pix) - rng)),
         flat_prob.take(eq5),
         _clip_gap(flat_rng.take(eq5) - rng),
@@ -61,10 +79,9 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
         has_below * _clip_gap(rng - flat_rng.take(below)),
         has_above * flat_prob.take(above),
         has_above * _clip_gap(flat_rng.take(above) - rng),
-        prob.max(axis=0).reshape(-1).take(pix),   # the pixel's most likely layer
+        tables.pixel_max.take(pix),   # the pixel's most likely layer
     ]
     u, v = pix % w, pix // w
-    eq5_layer_start = layers.eq5 * hw
     for du, dv in NEIGHBOUR_OFFSETS:
         nv = v + dv
         inside = (nv >= 0) & (nv < h)

@@ -312,7 +312,6 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         sample = loader.load(path)
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         layer_map = sample.prepared.layer_map
-        layers = sorted_point_layers(layer_map)
         point_labels = sample.labels[layer_map.order]
         virtual = np.flatnonzero(point_labels == 1)
         real = np.flatnonzero(point_labels == 0)
@@ -322,8 +321,8 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         take_virtual = rng.choice(virtual, size=min(virtual.size, points_per_scan // 2), replace=False)
         take_real = rng.choice(real, size=min(real.size, points_per_scan - take_virtual.size), replace=False)
         chosen = np.concatenate([take_virtual, take_real])
-        all_feats = point_features(layer_map, layers, prob, cell_feats)
-        feats.append(all_feats[chosen])
+        # A point's features depend on the map and on it alone: only the drawn points are computed.
+        feats.append(point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats))
         weight = np.concatenate([np.full(take_virtual.size, virtual.size / max(take_virtual.size, 1)),
                                  np.full(take_real.size, real.size / max(take_real.size, 1))])
         labels.append(np.stack([point_labels[chosen], weight], axis=1))

@@ -81,12 +81,21 @@ def unproject_eq5(layer_map: LayerMap, prob: np.ndarray) -> np.ndarray:
     return out
 
 
-def own_layer_mean(layer_map: LayerMap, prob: np.ndarray, layers: SortedPointLayers) -> np.ndarray:
+def layer_cumsum(prob: np.ndarray) -> np.ndarray:
+    """(L + 1, H * W) running sums of the cell probabilities over the layers, from a row of zeros."""
+    flat = prob.reshape(prob.shape[0], -1)
+    return np.concatenate([np.zeros((1, flat.shape[1]), flat.dtype), np.cumsum(flat, axis=0)])
+
+
+def own_layer_mean(layer_map: LayerMap, prob: np.ndarray, layers: SortedPointLayers,
+                   cumulative: np.ndarray | None = None) -> np.ndarray:
     """Per sorted point: the mean probability of the layers that sampled it (cumulative sums make
-    a run of layers one subtraction), or the nearest sampled layer's for a hidden point."""
+    a run of layers one subtraction), or the nearest sampled layer's for a hidden point.
+    `cumulative` is `layer_cumsum(prob)` where a caller scoring a map in chunks keeps it."""
     num_layers = layer_map.num_layers
     flat = prob.reshape(num_layers, -1)
-    cumulative = np.concatenate([np.zeros((1, flat.shape[1]), flat.dtype), np.cumsum(flat, axis=0)])
+    if cumulative is None:
+        cumulative = layer_cumsum(prob)
     end = layers.own_first + layers.own_count
     run_sum = (cumulative[np.clip(end, 0, num_layers), layers.pixel]
                - cumulative[np.clip(layers.own_first, 0, num_layers), layers.pixel])

@@ -2,7 +2,8 @@
 reflectors inserted in view of the scanner.
 
 `load_base` reads a PLY once (or any scan file `vpr clean` reads: E57, LAS/LAZ, PTX, PCD, PTS, XYZ,
-NPY, as a point cloud): a triangle mesh is used as is; a point cloud is turned into tiny square splats (two triangles per point, sized from the local point spacing, oriented by the file's
+NPY, as a point cloud): a triangle mesh is used as is; a point cloud is turned into tiny square
+splats (two triangles per point, sized from the local point spacing, oriented by the file's
 normals or else facing the scanner). `from_base(base, rng)` then inserts 1-4 random rectangles of
 glass, tinted glass, mirror or polished metal (or a horizontal water sheet) where the scanner sees
 them, and returns the `Scene`.

@@ -17,6 +17,16 @@ from model.synth.generate import SynthScan
 LAYOUT = "3DRN: N x 4 float32 (x, y, z, label); label 1 = virtual (reflection), 0 = real"
 
 
+def scan_stem(kind: str, seed: int) -> str:
+    """The file name (without extension) `vpr synth` gives scan `seed` of `kind`: KIND_SEED."""
+    return f"{kind}_{seed:06d}"
+
+
+def scan_kind(name: str) -> str:
+    """The kind of a scan from its file name (`scan_stem`'s inverse, extension or not)."""
+    return Path(name).name.split(".", 1)[0].rsplit("_", 1)[0]
+
+
 def _stem(path_without_ext: str | Path) -> Path:
     path = Path(path_without_ext)
     return path.with_suffix("") if path.suffix == ".npy" else path
