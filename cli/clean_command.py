@@ -54,6 +54,10 @@ def register(subparsers) -> None:
     parser.add_argument("--scores-out", type=Path, help="float32 .npy probability of being virtual per point")
     parser.add_argument("--threshold", type=parse_threshold, help="probability at or above which a point is "
                                                                   "virtual (default: the model's own)")
+    parser.add_argument("--rule", choices=["eq5", "nearest_sampled", "refined"],
+                        help="how cell probabilities become point labels (default: the model's own; the "
+                             "shipped model's is refined). eq5 is faster and less accurate (docs/RESULTS.md); "
+                             "the threshold follows the rule unless --threshold is given")
     parser.add_argument("--origin", type=parse_origin, default=None,
                         help="sensor position x,y,z in the file's frame, for files without a pose (E57 and "
                              "PTX scans carry their own; default 0,0,0, with a warning for georeferenced files)")
@@ -101,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
 
     set_cpu_threads()
     bundle = load_bundle(args.model)
+    if args.rule:
+        bundle = bundle.with_rule(args.rule, args.threshold)
     say(f"reading {args.input.name}")
     t0 = time.perf_counter()
     scan = read_scan(args.input)
@@ -133,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
             "points_in": len(scan), "points_removed": result.removed,
             "points_out": len(scan) if args.mark else len(scan) - result.removed,
             "points_at_origin_kept": result.dropped_zero_range,
-            "threshold": result.threshold, "origin": None if args.origin is None else list(args.origin),
+            "threshold": result.threshold, "rule": bundle.pipeline.unprojection, "origin": None if args.origin is None else list(args.origin),
             "stations": result.stations,
             "warnings": list(scan.info.get("warnings", [])),
             "model": {"name": bundle.name, "sha256": bundle.sha256},

@@ -2,7 +2,7 @@
 trained with, in one torch file. Loading never builds a model without trained weights."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
@@ -14,6 +14,7 @@ from model.network import NetworkConfig, VirtualPointNet
 from model.refinement import RefinementHead
 
 FORMAT = "vpr-model/1"
+UNPROJECTION_RULES = ("eq5", "nearest_sampled", "refined")
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.pt"
 
 
@@ -31,6 +32,29 @@ class ModelBundle:
         if self.refinement is not None:
             self.refinement.eval()
         return self
+
+    def calibrated_threshold(self, rule: str) -> float | None:
+        """The threshold validation chose for `rule`: the model's own for its own rule, else the one
+        `scripts/select_default_rule.py` recorded per rule; None when the file records none."""
+        if rule == self.pipeline.unprojection:
+            return self.pipeline.threshold
+        chosen = self.metadata.get("selection", {}).get("validation_best", {}).get(rule)
+        return None if chosen is None else float(chosen["threshold"])
+
+    def with_rule(self, rule: str, threshold: float | None = None) -> "ModelBundle":
+        """The same weights unprojecting with `rule` (Eq. 5 is about 0.3 s per million points faster
+        than the refinement head, at lower F1: docs/RESULTS.md), at `threshold` or else at the one
+        calibrated for that rule. A threshold tuned for one rule is wrong for another, so a rule
+        without a recorded calibration needs an explicit threshold."""
+        if rule not in UNPROJECTION_RULES:
+            raise ScanInputError(f"unknown unprojection rule {rule!r}; choose one of {', '.join(UNPROJECTION_RULES)}")
+        if rule == "refined" and self.refinement is None:
+            raise ScanInputError(f"model {self.name!r} has no refinement head; choose the rule eq5 or nearest_sampled")
+        threshold = self.calibrated_threshold(rule) if threshold is None else threshold
+        if threshold is None:
+            raise ScanInputError(f"model {self.name!r} records no threshold calibrated for the rule {rule!r}; "
+                                 "give a threshold with it")
+        return replace(self, pipeline=self.pipeline.model_copy(update={"unprojection": rule, "threshold": threshold}))
 
 
 def save_bundle(bundle: ModelBundle, path: Path) -> str:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -23,6 +24,8 @@ class JobOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     threshold: float | None = Field(None, ge=0.0, le=1.0)
+    rule: Literal["eq5", "nearest_sampled", "refined"] | None = Field(
+        None, description="unprojection rule (default: the model's own); the threshold follows it")
     origin: list[float] | None = None
     output_format: str = "same"
     mark: bool = False

@@ -133,3 +133,17 @@ def test_text_and_ply_keep_their_extra_columns(tmp_path, plumbing_model):
             assert "scanner test" in written.comments and not written.text
             kept = np.asarray(written["vertex"]["intensity"])
         assert np.array_equal(kept, intensity[keep])
+
+
+def test_clean_with_another_unprojection_rule(tmp_path, plumbing_model):
+    points, _ = mirror_room()
+    scan = tmp_path / "room.npy"
+    np.save(scan, points.astype(np.float32))
+    report = tmp_path / "r.json"
+    result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--model", plumbing_model, "--rule", "eq5",
+                     "--threshold", "0.55", "--report", report)
+    assert result.returncode == 0, result.stderr
+    info = json.loads(report.read_text())
+    assert info["rule"] == "eq5" and info["threshold"] == 0.55
+    result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--model", plumbing_model, "--rule", "refined")
+    assert result.returncode == 2 and "no refinement head" in result.stderr, result.stderr

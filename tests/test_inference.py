@@ -1,5 +1,6 @@
 """Scoring points from cell probabilities: every rule gives one score per point, chunking changes nothing."""
 import numpy as np
+import pytest
 import torch
 
 from model import inference
@@ -73,3 +74,23 @@ def test_the_gate_only_skips_points_far_from_any_likely_ghost(monkeypatch):
     assert np.array_equal(gated[through], ungated[through])
     skipped = ~through & np.isin(np.arange(len(points)), layer_map.order)
     assert np.array_equal(gated[skipped], nearby[skipped]) and (gated[skipped] < gate).all()
+
+
+def test_a_bundle_with_another_rule_takes_the_threshold_calibrated_for_it():
+    from model.errors import ScanInputError
+
+    network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
+    pipeline = PipelineConfig(height=64, width=128, unprojection="nearest_sampled", threshold=0.4)
+    selection = {"validation_best": {"eq5": {"threshold": 0.65, "f1": 0.79}}}
+    bundle = ModelBundle("m", pipeline, network, metadata={"selection": selection})
+    assert bundle.with_rule("eq5").pipeline.threshold == 0.65
+    assert bundle.with_rule("eq5", 0.3).pipeline.threshold == 0.3
+    assert bundle.with_rule("nearest_sampled").pipeline.threshold == 0.4
+    assert bundle.pipeline.unprojection == "nearest_sampled"      # the loaded model is left as it was
+    assert bundle.with_rule("eq5").network is bundle.network     # the weights are shared, not copied
+    with pytest.raises(ScanInputError, match="no threshold calibrated"):
+        ModelBundle("m", pipeline, network).with_rule("eq5")
+    with pytest.raises(ScanInputError, match="no refinement head"):
+        bundle.with_rule("refined")
+    with pytest.raises(ScanInputError, match="unknown unprojection rule"):
+        bundle.with_rule("closest")

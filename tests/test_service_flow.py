@@ -38,6 +38,22 @@ def test_upload_job_artifacts_match_vpr_clean(acme, room_scan, tmp_path):
     np.testing.assert_array_equal(np.load(cli_labels), labels)
 
 
+def test_a_job_may_choose_the_unprojection_rule(acme, room_scan):
+    from model.checkpoint import load_bundle
+
+    scan = acme.upload(room_scan)
+    job = acme.wait(acme.submit(scan["id"], options={"rule": "eq5"})["id"])
+    assert job["state"] == "succeeded", job
+    # The threshold follows the rule: the one validation chose for Eq. 5, not the model's own.
+    calibrated = load_bundle().calibrated_threshold("eq5")
+    assert job["metrics"]["rule"] == "eq5" and job["metrics"]["threshold"] == calibrated
+    assert calibrated != load_bundle().pipeline.threshold
+    default = acme.wait(acme.submit(scan["id"])["id"])
+    assert default["metrics"]["rule"] == load_bundle().pipeline.unprojection
+    unknown = acme.http.post("/v1/jobs", json={"scan_id": scan["id"], "options": {"rule": "closest"}})
+    assert unknown.status_code == 422 and "rule" in unknown.text
+
+
 def test_the_original_upload_is_kept_unmodified(acme, service, room_scan):
     scan = acme.upload(room_scan)
     acme.wait(acme.submit(scan["id"])["id"])

@@ -68,6 +68,7 @@ class ArtifactWriter:
             "removed_share": result.removed / n if n else 0.0,
             "points_at_origin_kept": result.dropped_zero_range,
             "threshold": result.threshold,
+            "rule": self.bundle.pipeline.unprojection,
             "model": {"name": self.bundle.name, "sha256": self.bundle.sha256},
             "stations": getattr(result, "stations", []),
             "warnings": list(self.scan.info.get("warnings", [])),

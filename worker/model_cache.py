@@ -19,6 +19,15 @@ def bundle_for(settings: Settings):
     return _load(settings.model_path)
 
 
+def bundle_for_job(settings: Settings, options: dict):
+    """The worker's model as the job's options ask: its own rule, or `options["rule"]` (a
+    ScanInputError, failing the job as bad input, when the model cannot follow that rule)."""
+    bundle = bundle_for(settings)
+    if options.get("rule"):
+        bundle = bundle.with_rule(options["rule"], options.get("threshold"))
+    return bundle
+
+
 def set_threads(settings: Settings, processes: int = 1) -> int:
     """settings.worker_threads, or this process's share of the cores it may run on."""
     from model.clean import set_cpu_threads

@@ -20,7 +20,7 @@ from services.context import Services
 from services.records import JobError, JobRecord, now
 from services.storage import NotFound, StorageUnavailable, keys
 from worker.artifacts import ArtifactWriter
-from worker.model_cache import bundle_for
+from worker.model_cache import bundle_for_job
 from worker.stations import StationParts
 
 log = logging.getLogger("vpr.worker")
@@ -203,7 +203,7 @@ class JobRunner:
         started = time.perf_counter()
         scan = read_scan(source, max_points=svc.settings.max_points)
         read_seconds = time.perf_counter() - started
-        bundle = bundle_for(svc.settings)
+        bundle = bundle_for_job(svc.settings, job.options)
         if station_parts is not None:
             result = join_station_results(scan, station_parts.load())
             known = scan.info.setdefault("warnings", [])

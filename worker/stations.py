@@ -20,7 +20,7 @@ from model.errors import ScanInputError
 from services.celery_config import RUN_JOB, RUN_STATION
 from services.context import Services
 from services.storage import NotFound, keys
-from worker.model_cache import bundle_for
+from worker.model_cache import bundle_for_job
 
 log = logging.getLogger("vpr.worker")
 
@@ -93,7 +93,7 @@ def run_station(svc: Services, tenant: str, job_id: str, attempt: int, station: 
                 try:
                     scan = read_scan(path, max_points=svc.settings.max_points)
                     origin = job.options.get("origin") or scan_record.origin
-                    result = clean_station(scan, station, bundle_for(svc.settings), origin,
+                    result = clean_station(scan, station, bundle_for_job(svc.settings, job.options), origin,
                                            job.options.get("threshold"))
                 except ScanInputError as error:
                     svc.store.put_json(parts.key(station, "error.json"), {"message": str(error)})
