@@ -243,12 +243,14 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
     rng = np.random.default_rng(config.seed)
     history: list[dict] = []
     start_step = 0
+    earlier_seconds = 0.0   # training time of the runs this one resumes, so `seconds` counts them all
     best: dict = {"f1": -1.0, "step": 0, "network": None}
     if checkpoint.exists():
         state = torch.load(checkpoint, weights_only=True)
         network.load_state_dict(state["network"])
         optimizer.load_state_dict(state["optimizer"])
         start_step, history = state["step"], state["history"]
+        earlier_seconds = checkpoint_seconds(state)
         best = state.get("best", best)
         rng = np.random.default_rng([config.seed, start_step])
         log(f"resumed from step {start_step}")
@@ -272,7 +274,8 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
             progress.update(done, float(np.mean(running)))
         if done % config.validate_every == 0 or done == config.steps:
             metrics = validate(network, val, pipeline) if val else {}
-            entry = {"step": done, "loss": float(np.mean(running)), "seconds": time.perf_counter() - started,
+            entry = {"step": done, "loss": float(np.mean(running)),
+                     "seconds": earlier_seconds + time.perf_counter() - started,
                      **{k: metrics[k] for k in ("precision", "recall", "f1") if k in metrics}}
             history.append(entry)
             running = []
@@ -283,7 +286,8 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
         if done % config.checkpoint_every == 0 or done == config.steps:
             tmp = checkpoint.with_suffix(".tmp")
             torch.save({"network": network.state_dict(), "optimizer": optimizer.state_dict(),
-                        "step": done, "history": history, "best": best}, tmp)
+                        "step": done, "history": history, "best": best,
+                        "seconds": earlier_seconds + time.perf_counter() - started}, tmp)
             tmp.replace(checkpoint)
     if progress is not None:
         progress.finish()
@@ -291,6 +295,18 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
         network.load_state_dict(best["network"])
         log(f"keeping the network of step {best['step']} (validation F1 {best['f1']:.4f})")
     return history
+
+
+def checkpoint_seconds(state: dict | Path) -> float:
+    """Seconds of network training a checkpoint holds, over every run that wrote it (0 for none;
+    checkpoints written before this was kept give their last validation's time)."""
+    if isinstance(state, Path):
+        if not state.exists():
+            return 0.0
+        state = torch.load(state, weights_only=True)
+    if "seconds" in state:
+        return float(state["seconds"])
+    return float(state["history"][-1]["seconds"]) if state.get("history") else 0.0
 
 
 def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: PipelineConfig,
@@ -410,6 +426,7 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
     validation and refinement scans go through it too. Without one, training scans are kept in
     memory as NetworkSamples."""
     started = time.perf_counter()
+    earlier_seconds = checkpoint_seconds(checkpoint)   # a resumed run: the time of the runs before it
     levels = network.config.path_levels
     pipeline.check_grid(levels[-1])
     loader = SampleLoader(pipeline, levels, cache)
@@ -466,5 +483,5 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
             log("validation F1: " + ", ".join(f"{rule} {m['f1']:.3f}" for rule, m in figures.items()))
         else:
             log(json.dumps(figures))
-    bundle.metadata["seconds"] = time.perf_counter() - started
+    bundle.metadata["seconds"] = earlier_seconds + time.perf_counter() - started
     return bundle

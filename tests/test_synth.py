@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -200,6 +201,15 @@ def test_same_seed_is_identical_and_another_seed_differs(tmp_path):
     paths_b = write_3drn(again, tmp_path / "b" / "scan")
     for key in paths_a:
         assert paths_a[key].read_bytes() == paths_b[key].read_bytes()
+    # Writing the same scan again leaves the files (and their mtimes, the map cache's key) alone;
+    # another scan under the same name replaces them.
+    for path in paths_a.values():
+        os.utime(path, ns=(0, 10**9))
+    write_3drn(again, tmp_path / "a" / "scan")
+    assert all(path.stat().st_mtime_ns == 10**9 for path in paths_a.values())
+    write_3drn(other, tmp_path / "a" / "scan")
+    assert all(path.stat().st_mtime_ns != 10**9 for path in paths_a.values())
+    assert np.load(paths_a["points"]).shape == (len(other), 4)
 
 
 def test_randomized_scanner_varies_with_the_seed_and_stays_in_its_ranges():

@@ -6,7 +6,7 @@ import torch
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import prepare
-from model.training import (Sample, TrainConfig, _flip_keys, learning_rate, network_inputs, network_sample,
+from model.training import (Sample, TrainConfig, checkpoint_seconds, _flip_keys, learning_rate, network_inputs, network_sample,
                             train_network)
 from model.unprojection import cell_labels_from_points
 from tests.conftest import mirror_room
@@ -58,6 +58,10 @@ def test_training_lowers_the_loss_and_resumes(tmp_path):
                          checkpoint, log=messages.append)
     assert messages[0] == "resumed from step 40"
     assert [h["step"] for h in more] == [10, 20, 30, 40, 50]
+    # Time counts over both runs: the resumed run's entries continue from the first run's.
+    seconds = [h["seconds"] for h in more]
+    assert seconds == sorted(seconds) and seconds[3] == history[-1]["seconds"]
+    assert checkpoint_seconds(checkpoint) >= seconds[-1] > history[-1]["seconds"]
 
 
 def test_the_best_validated_network_is_kept(tmp_path):

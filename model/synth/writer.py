@@ -7,6 +7,7 @@ NAME.json           kind, seed, scanner parameters, counts (no timings: files ar
 """
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -41,8 +42,8 @@ def write_3drn(scan: SynthScan, path_without_ext: str | Path) -> dict[str, Path]
              "meta": stem.parent / f"{stem.name}.json"}
     table = np.concatenate([scan.points.astype(np.float32),
                             scan.labels.astype(np.float32)[:, None]], axis=1)
-    np.save(paths["points"], np.ascontiguousarray(table, np.float32))
-    np.save(paths["intensity"], np.ascontiguousarray(scan.intensity, np.float32))
+    _write_if_changed(paths["points"], _npy_bytes(np.ascontiguousarray(table, np.float32)))
+    _write_if_changed(paths["intensity"], _npy_bytes(np.ascontiguousarray(scan.intensity, np.float32)))
     meta = {
         "layout": LAYOUT,
         "kind": scan.kind,
@@ -56,8 +57,22 @@ def write_3drn(scan: SynthScan, path_without_ext: str | Path) -> dict[str, Path]
     }
     if scan.source is not None:
         meta["base"] = scan.source
-    paths["meta"].write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    _write_if_changed(paths["meta"], (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode())
     return paths
+
+
+def _npy_bytes(array: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
+def _write_if_changed(path: Path, content: bytes) -> None:
+    """Leaves a file that already holds `content` untouched: regenerating a set with the same seeds
+    keeps the files' mtimes, and with them the map cache's prepared maps (keyed on the mtime)."""
+    if path.exists() and path.stat().st_size == len(content) and path.read_bytes() == content:
+        return
+    path.write_bytes(content)
 
 
 def read_3drn(path_without_ext: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
