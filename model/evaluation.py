@@ -47,6 +47,31 @@ def pr_curve(labels: np.ndarray, scores: np.ndarray, thresholds: np.ndarray | No
     return curve
 
 
+def bootstrap_f1_difference(counts_a: np.ndarray, counts_b: np.ndarray, draws: int = 2000,
+                            seed: int = 0, level: float = 0.95) -> tuple[float, float, float]:
+    """Pooled F1 of A minus that of B, and a paired bootstrap interval over scans.
+
+    `counts_*` are (scans, 3) arrays of tp, fp, fn per test scan, in the same scan order. Scans are
+    resampled with replacement, the same draw for both, so the interval says how much of a gap
+    the choice of test scans alone could make (not how much another training seed would).
+    """
+    counts_a, counts_b = np.asarray(counts_a, dtype=np.float64), np.asarray(counts_b, dtype=np.float64)
+    if counts_a.shape != counts_b.shape or counts_a.ndim != 2 or counts_a.shape[1] != 3:
+        raise ValueError("counts must be two (scans, 3) arrays of tp, fp, fn of the same scans")
+
+    def pooled_f1(sums: np.ndarray) -> np.ndarray:
+        tp, fp, fn = sums[..., 0], sums[..., 1], sums[..., 2]
+        denominator = 2 * tp + fp + fn
+        return np.divide(2 * tp, denominator, out=np.ones_like(tp), where=denominator > 0)
+
+    difference = float(pooled_f1(counts_a.sum(0)) - pooled_f1(counts_b.sum(0)))
+    draw = np.random.default_rng(seed).integers(0, len(counts_a), size=(draws, len(counts_a)))
+    gaps = pooled_f1(counts_a[draw].sum(1)) - pooled_f1(counts_b[draw].sum(1))
+    tail = (1.0 - level) / 2 * 100
+    low, high = np.percentile(gaps, [tail, 100 - tail])
+    return difference, float(low), float(high)
+
+
 def plot_pr_curves(curves: dict[str, list[dict]], path: Path, title: str = "Virtual point removal") -> None:
     import matplotlib
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from model.baselines.symmetry import symmetry_scores
-from model.evaluation import point_metrics, pr_curve
+from model.evaluation import bootstrap_f1_difference, metrics_from_counts, point_metrics, pr_curve
 from tests.conftest import mirror_room
 
 
@@ -30,6 +30,26 @@ def test_pr_curve_matches_thresholding():
         direct = point_metrics(labels, scores >= point["threshold"])
         assert point["precision"] == pytest.approx(direct["precision"])
         assert point["recall"] == pytest.approx(direct["recall"])
+
+
+def test_bootstrap_f1_difference_is_the_pooled_gap_with_an_interval_around_it():
+    rng = np.random.default_rng(1)
+    tp = rng.integers(50, 200, size=12)
+    better = np.stack([tp, tp // 10, tp // 10], axis=1)
+    worse = np.stack([tp, tp // 2, tp // 2], axis=1)
+    gap, low, high = bootstrap_f1_difference(better, worse)
+    pooled = [metrics_from_counts(*c.sum(0), 10**6)["f1"] for c in (better, worse)]
+    assert gap == pytest.approx(pooled[0] - pooled[1])
+    assert 0 < low <= gap <= high          # better on every scan: the interval excludes 0
+    same_gap, same_low, same_high = bootstrap_f1_difference(better, better)
+    assert same_gap == same_low == same_high == 0.0
+    # One scan decides the gap: the interval must reach across 0.
+    mixed = better.copy()
+    mixed[0] = [tp[0], 40 * tp[0], 0]
+    _, mixed_low, mixed_high = bootstrap_f1_difference(mixed, worse)
+    assert mixed_low < 0 < mixed_high
+    with pytest.raises(ValueError, match="same scans"):
+        bootstrap_f1_difference(better, worse[:5])
 
 
 def test_symmetry_baseline_finds_the_mirrored_box():
