@@ -55,23 +55,25 @@ VARIANTS = {
 }
 
 
-def run_variant(name, pipeline_overrides, network_overrides, seed, args, log) -> dict:
-    pipeline = PipelineConfig(**{**BASE, "layer_scheme": args.layers, **pipeline_overrides})
+def run_variant(name, pipeline_overrides, network_overrides, seed, train_paths: list[Path], test_paths: list[Path],
+                steps: int, layers: str, log) -> dict:
+    """Train one variant from scratch with `seed`; its test figures, with per-scan counts."""
+    pipeline = PipelineConfig(**{**BASE, "layer_scheme": layers, **pipeline_overrides})
     torch.manual_seed(seed)   # the initial weights
     network = VirtualPointNet(NetworkConfig.preset("cpu", **network_overrides))
     levels = network.config.path_levels
-    train = [network_sample(prepare_sample(p, pipeline, levels)) for p in labelled_files([args.train])]
+    train = [network_sample(prepare_sample(p, pipeline, levels)) for p in train_paths]
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        config = TrainConfig(steps=args.steps, validate_every=args.steps, checkpoint_every=args.steps, seed=seed)
+        config = TrainConfig(steps=steps, validate_every=steps, checkpoint_every=steps, seed=seed)
         train_network(network, train, [], pipeline, config, Path(tmp) / "state.ckpt", log)
     seconds = time.perf_counter() - started
     del train
     bundle = ModelBundle(name, pipeline, network).eval()
-    result = {"name": name, "seed": seed, "seconds": seconds}
+    result = {"name": name, "seed": seed, "seconds": seconds, "scans": [p.stem for p in test_paths]}
     labels, scores = [], {rule: [] for rule in RULES}
     ceiling = []
-    for path in labelled_files([args.test]):
+    for path in test_paths:
         sample = prepare_sample(path, pipeline, levels)
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         labels.append(sample.labels)
@@ -150,7 +152,9 @@ def main() -> None:
     for name in names:
         for seed in seeds:
             log(f"== {name}, seed {seed}")
-            results.setdefault(name, []).append(run_variant(name, *VARIANTS[name], seed, args, log))
+            results.setdefault(name, []).append(run_variant(
+                name, *VARIANTS[name], seed, labelled_files([args.train]), labelled_files([args.test]),
+                args.steps, args.layers, log))
             if args.json:   # after every run: a session cut short keeps what has finished
                 args.json.write_text(json.dumps({"steps": args.steps, "seeds": args.seeds, "layers": args.layers,
                                                  "train": str(args.train), "test": str(args.test),
