@@ -68,7 +68,8 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
         "network_config": bundle.network.config.model_dump(),
         "network": bundle.network.state_dict(),
         "refinement": None if bundle.refinement is None else {
-            "in_features": bundle.refinement.in_features, "state": bundle.refinement.state_dict()},
+            "in_features": bundle.refinement.in_features, "mirror": bundle.refinement.mirror,
+            "state": bundle.refinement.state_dict()},
         "metadata": bundle.metadata,
     }
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -99,7 +100,8 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
     network.load_state_dict(payload["network"])
     refinement = None
     if payload["refinement"] is not None:
-        refinement = RefinementHead(payload["refinement"]["in_features"])
+        refinement = RefinementHead(payload["refinement"]["in_features"],
+                                    mirror=payload["refinement"].get("mirror", False))
         refinement.load_state_dict(payload["refinement"]["state"])
     return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),

@@ -6,7 +6,7 @@ import torch
 
 from model.checkpoint import ModelBundle
 from model.prepare import PreparedMap, batch_csr
-from model.refinement import MapTables, point_features
+from model.refinement import MapTables, MirrorGeometry, point_features
 from model.unprojection import (
     scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
 
@@ -55,6 +55,7 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         # probability as its score (below the gate, so below any sensible threshold). Most of
         # a scan is such points, and the head's ~50 features a point are what it costs.
         tables = MapTables.of(prob)
+        mirror = MirrorGeometry.of(prepared) if bundle.refinement.mirror else None
         nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
         sorted_scores = nearby[layer_map.sorted_pixel]
         candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
@@ -62,7 +63,8 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         # per-point layer bookkeeping another 0.7 GB.
         for start in range(0, candidates.size, REFINE_CHUNK):
             positions = candidates[start:start + REFINE_CHUNK]
-            feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables)
+            feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables,
+                                   mirror)
             sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
         return scatter_to_input(layer_map, sorted_scores)
     raise ValueError(f"unknown unprojection rule {rule!r}")

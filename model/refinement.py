@@ -6,6 +6,11 @@ the spirit of RangeNet++'s range-aware post-processing, this head looks at each 
 against the sampled ranges of its pixel's layers and of the eight neighbouring pixels, the cell
 probabilities there, and the network's last features at its cell, and predicts the point's label.
 It is trained on per-point labels with the network frozen.
+
+Heads trained since vpr-cpu-v4 also read the reflection geometry of each point directly
+(`mirror_columns`): where its mirror image across its pixel's first surface lies, and whether the
+scan has a return there. The trained network barely uses the ray paths (perturbing every normal
+costs the v3 model 0.007 F1, docs/RESULTS.md), so the head is given the evidence in plain form.
 """
 from __future__ import annotations
 
@@ -15,11 +20,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from model.projection import LayerMap
+from model.projection import LayerMap, angles_to_pixels
+from model.ray_paths import reflect
 from model.unprojection import SortedPointLayers, layer_cumsum, own_layer_mean
 
 NEIGHBOUR_OFFSETS = [(du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1) if (du, dv) != (0, 0)]
 GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
+MIRROR_FEATURES = 4
+# A return less than this behind its pixel's first one is taken as the same surface (as the ray
+# paths' min_span): it has no mirror image to look for.
+MIRROR_MIN_DEPTH = 0.5
 
 
 def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
@@ -40,14 +50,74 @@ class MapTables:
         return cls(layer_cumsum(prob), prob.max(axis=0).reshape(-1))
 
 
+@dataclass(frozen=True)
+class MirrorGeometry:
+    """Per pixel, the plane a later return of that pixel would have been reflected in: the first
+    surface's point and its normal (the ray paths' p_1 and n)."""
+
+    surface: np.ndarray   # (H * W, 3) float64, sensor frame
+    normals: np.ndarray   # (H * W, 3) unit, 0 where the pixel has no return
+
+    @classmethod
+    def of(cls, prepared) -> "MirrorGeometry":
+        return cls(prepared.surface.points.reshape(-1, 3), prepared.normals.reshape(-1, 3))
+
+
+def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGeometry) -> list[np.ndarray]:
+    """MIRROR_FEATURES columns: is there a return where the point would really be, were it a reflection?
+
+    A return s metres behind its pixel's first surface p_1, if virtual, is the image of a real
+    point at q = p_1 + s r_bar (Eq. 3-4; r_bar the ray reflected in the surface's normal). At q's
+    pixel and its eight neighbours we look for a sampled return at q's range, in the layers whose
+    reference distances bracket it (a layer samples the return nearest its distance, so a return
+    at that range is in one of them: 27 lookups, not 9 x L), and at the first surface there: in
+    front of q (the view to q is blocked, nothing known), or behind it (the scanner saw through q:
+    nothing is there, so the point is not an image). Columns: the point has a mirror image;
+    the gap to the nearest return at q's range, squashed at 1 m and at 0.25 m; the free space
+    beyond q.
+    """
+    num_layers, h, w = layer_map.ranges.shape
+    hw = h * w
+    pix, rng = layers.pixel, layers.range
+    flat_rng, flat_valid, flat_t_min = layer_map.ranges.ravel(), layer_map.valid.ravel(), layer_map.t_min.reshape(-1)
+    depth = rng - flat_t_min[pix]
+    first = mirror.surface[pix]
+    rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
+    image = first + depth[:, None] * reflect(rays, mirror.normals[pix])
+    image_range = np.linalg.norm(image, axis=1)
+    safe = np.maximum(image_range, 1e-9)
+    u, v = angles_to_pixels(np.arctan2(image[:, 1], image[:, 0]),
+                            np.arcsin(np.clip(image[:, 2] / safe, -1.0, 1.0)), h, w)
+    above = np.searchsorted(layer_map.ref_dists, image_range)
+    nearest_gap = np.full(pix.size, np.inf)
+    free_space = np.full(pix.size, -np.inf)
+    for dv in (-1, 0, 1):
+        nv = v + dv
+        inside = (nv >= 0) & (nv < h)
+        row = np.clip(nv, 0, h - 1) * w
+        for du in (-1, 0, 1):
+            cell = row + (u + du) % w
+            for layer in (above - 1, above, above + 1):
+                flat = np.clip(layer, 0, num_layers - 1) * hw + cell
+                ok = inside & flat_valid.take(flat)
+                nearest_gap = np.minimum(nearest_gap, np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.inf))
+            t_min = flat_t_min.take(cell)
+            free_space = np.maximum(free_space, np.where(inside & (t_min > 0), t_min - image_range, -np.inf))
+    has = (depth > MIRROR_MIN_DEPTH).astype(np.float32)
+    return [has, has * _clip_gap(nearest_gap, 1.0), has * _clip_gap(nearest_gap, 0.25),
+            has * _clip_gap(free_space, 2.0)]
+
+
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
-                   cell_features: np.ndarray | None = None, tables: MapTables | None = None) -> np.ndarray:
-    """(M, GEOMETRY_FEATURES + C) float32 features for the kept points, in the map's sorted order
-    (a transposed view of a feature-major array).
+                   cell_features: np.ndarray | None = None, tables: MapTables | None = None,
+                   mirror: MirrorGeometry | None = None) -> np.ndarray:
+    """(M, GEOMETRY_FEATURES [+ MIRROR_FEATURES] + C) float32 features for the kept points, in the
+    map's sorted order (a transposed view of a feature-major array).
 
     `prob` is (L, H, W); `cell_features` (T, H, W, C) the network's last tokens (T = L / layer
     group: a point reads the token of its nearest sampled layer), or None; `tables` the map's
-    MapTables (computed here when not given).
+    MapTables (computed here when not given); `mirror` the map's MirrorGeometry, for heads that
+    read `mirror_columns` (None: heads trained before them).
     """
     tables = tables or MapTables.of(prob)
     num_layers, h, w = prob.shape
@@ -90,6 +160,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
         columns += [ok.astype(np.float32),
                     ok * flat_prob.take(nb),
                     ok * _clip_gap(flat_rng.take(nb) - rng)]
+    if mirror is not None:
+        columns += mirror_columns(layer_map, layers, mirror)
     extra = 0 if cell_features is None else cell_features.shape[-1]
     # Filled feature-major (each column a contiguous row) and handed over transposed: stacking
     # 40-odd columns point-major is a strided copy that cost more than computing them.
@@ -108,9 +180,10 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
 class RefinementHead(nn.Module):
     """A small MLP over `point_features`: per-point logit of being virtual."""
 
-    def __init__(self, in_features: int, hidden: int = 48):
+    def __init__(self, in_features: int, hidden: int = 48, mirror: bool = False):
         super().__init__()
         self.in_features = in_features
+        self.mirror = mirror   # reads mirror_columns (heads trained since vpr-cpu-v4)
         self.mlp = nn.Sequential(
             nn.Linear(in_features, hidden), nn.GELU(),
             nn.Linear(hidden, hidden), nn.GELU(),

@@ -32,7 +32,7 @@ from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import PreparedMap, batch_csr, prepare
 from model.progress import Progress
 from model.ray_paths import PathKeys
-from model.refinement import RefinementHead, point_features
+from model.refinement import MirrorGeometry, RefinementHead, point_features
 from model.unprojection import cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled
 
 
@@ -338,7 +338,8 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         take_real = rng.choice(real, size=min(real.size, points_per_scan - take_virtual.size), replace=False)
         chosen = np.concatenate([take_virtual, take_real])
         # A point's features depend on the map and on it alone: only the drawn points are computed.
-        feats.append(point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats))
+        feats.append(point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats,
+                                    mirror=MirrorGeometry.of(sample.prepared)))
         weight = np.concatenate([np.full(take_virtual.size, virtual.size / max(take_virtual.size, 1)),
                                  np.full(take_real.size, real.size / max(take_real.size, 1))])
         labels.append(np.stack([point_labels[chosen], weight], axis=1))
@@ -355,7 +356,7 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
     if progress is not None:
         progress.start("refine", config.refine_steps)
-    head = RefinementHead(feats.shape[1])
+    head = RefinementHead(feats.shape[1], mirror=True)
     optimizer = torch.optim.AdamW(head.parameters(), lr=2e-3, weight_decay=1e-4)
     batch = 8192
     for step in range(config.refine_steps):

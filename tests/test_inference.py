@@ -8,14 +8,16 @@ from model.checkpoint import ModelBundle, load_bundle, save_bundle
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import prepare
-from model.refinement import GEOMETRY_FEATURES, RefinementHead
+from model.refinement import GEOMETRY_FEATURES, MIRROR_FEATURES, RefinementHead
 from tests.conftest import mirror_room
 
 
-def plumbing_bundle() -> ModelBundle:
+def plumbing_bundle(mirror: bool = True) -> ModelBundle:
+    """Untrained weights (plumbing only); `mirror`: a head that reads the mirror features (as
+    heads trained now do) or one of the heads trained before them (vpr-cpu-v3)."""
     torch.manual_seed(0)
     config = NetworkConfig.preset("cpu")
-    head = RefinementHead(GEOMETRY_FEATURES + config.channels[-1])
+    head = RefinementHead(GEOMETRY_FEATURES + MIRROR_FEATURES * mirror + config.channels[-1], mirror=mirror)
     return ModelBundle("untrained", PipelineConfig(height=64, width=128, normals="gradient"),
                        VirtualPointNet(config), head).eval()
 
@@ -34,17 +36,21 @@ def test_every_rule_scores_every_point_and_chunks_do_not_matter(monkeypatch):
     assert np.allclose(inference.score_points(bundle, prepared, prob, cell_feats, "refined"), whole, atol=1e-6)
 
 
-def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path):
-    bundle = plumbing_bundle()
+@pytest.mark.parametrize("mirror", [True, False])
+def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path, mirror):
+    bundle = plumbing_bundle(mirror)
     path = tmp_path / "m.pt"
     digest = save_bundle(bundle, path)
     loaded = load_bundle(path)
     assert loaded.sha256 == digest and loaded.pipeline == bundle.pipeline
+    assert loaded.refinement.mirror is mirror
     points, _ = mirror_room()
     prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
-    a = inference.predict_cells(bundle, prepared)[0]
+    a, cell_feats = inference.predict_cells(bundle, prepared)
     b = inference.predict_cells(loaded, prepared)[0]
     assert np.array_equal(a, b)
+    scores = [inference.score_points(m, prepared, a, cell_feats, "refined") for m in (bundle, loaded)]
+    assert np.array_equal(*scores)
 
 
 def test_neighbourhood_max_wraps_in_azimuth_not_in_elevation():
@@ -71,7 +77,8 @@ def test_the_gate_only_skips_points_far_from_any_likely_ghost(monkeypatch):
     through = np.zeros(len(points), dtype=bool)
     through[layer_map.order] = nearby[layer_map.order] >= gate
     assert 0 < through.sum() < layer_map.order.size
-    assert np.array_equal(gated[through], ungated[through])
+    # Equal up to float rounding: the MLP's batches differ in size, and BLAS may sum in another order.
+    np.testing.assert_allclose(gated[through], ungated[through], atol=1e-6)
     skipped = ~through & np.isin(np.arange(len(points)), layer_map.order)
     assert np.array_equal(gated[skipped], nearby[skipped]) and (gated[skipped] < gate).all()
 

@@ -105,6 +105,7 @@ def test_a_resumed_run_continues_the_schedule_where_it_stopped(tmp_path):
 
 
 def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_balance(tmp_path):
+    from model.refinement import GEOMETRY_FEATURES, MIRROR_FEATURES
     from model.training import refinement_data
 
     points, labels = mirror_room()
@@ -116,7 +117,8 @@ def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_bala
     network = VirtualPointNet(NetworkConfig.preset("cpu"))
     feats, target = refinement_data(network, [path], PIPELINE, per_scan, np.random.default_rng(0))
     drawn, weight = target[:, 0].numpy(), target[:, 1].numpy()
-    assert feats.shape[0] == per_scan
+    # Heads trained now read the mirror features too.
+    assert feats.shape == (per_scan, GEOMETRY_FEATURES + MIRROR_FEATURES + network.config.channels[-1])
     assert (drawn == 1).sum() == per_scan // 2 and (drawn == 0).sum() == per_scan - per_scan // 2
     kept_labels = labels[prepare(points, PIPELINE, LEVELS).layer_map.order]   # the points the map keeps
     assert weight[drawn == 1].sum() == pytest.approx(kept_labels.sum())

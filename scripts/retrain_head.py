@@ -1,0 +1,59 @@
+"""Retrain only the refinement head of a model file, its network frozen, and calibrate the threshold.
+
+    .venv/bin/python scripts/retrain_head.py model/weights/default.pt -o runs/cpu_v4.pt --name vpr-cpu-v4 \
+        --refine data/refine data/refine2 --val data/val [--steps 3000]
+
+For a head with new features on a network that took hours to train (vpr-cpu-v4 is vpr-cpu-v3's
+network with a head that reads the mirror features). The network's metadata (its data, steps,
+validation history) is kept; what the head was trained on is added under "head". Then
+`scripts/select_default_rule.py OUTPUT` picks the rule and threshold and installs it.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from cli.inputs import labelled_files
+from model.checkpoint import load_bundle, save_bundle
+from model.clean import set_cpu_threads
+from model.training import SampleLoader, TrainConfig, calibrate_threshold, evaluate_bundle, train_refinement
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("model", type=Path)
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    parser.add_argument("--name", required=True)
+    parser.add_argument("--refine", type=Path, nargs="+", required=True)
+    parser.add_argument("--val", type=Path, nargs="+", required=True)
+    parser.add_argument("--steps", type=int, default=3000)
+    args = parser.parse_args()
+    set_cpu_threads()
+    started = time.perf_counter()
+    base = load_bundle(args.model)
+    origin = {"name": base.name, "sha256": base.sha256}
+    config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps})
+    refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
+    loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
+    head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader)
+    bundle = base
+    bundle.name, bundle.refinement = args.name, head.eval()
+    bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "refined"})
+    val = [loader.load(path) for path in val_paths]
+    threshold, best = calibrate_threshold(bundle, val)
+    bundle.pipeline = bundle.pipeline.model_copy(update={"threshold": threshold})
+    bundle.metadata.pop("selection", None)
+    bundle.metadata.update({
+        "refine_scans": [p.stem for p in refine], "threshold_calibration": best,
+        "validation": evaluate_bundle(bundle, val),
+        "head": {"network_of": origin,
+                 "mirror_features": head.mirror, "refine_steps": args.steps,
+                 "points_per_scan": config.refine_points_per_scan, "seconds": time.perf_counter() - started},
+    })
+    print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")
+    print(args.output, save_bundle(bundle, args.output))
+
+
+if __name__ == "__main__":
+    main()
