@@ -129,7 +129,8 @@ def main() -> None:
     parser.add_argument("--seeds", default="0", help="comma-separated training seeds (default 0)")
     parser.add_argument("--layers", default="geometric", choices=["geometric", "uniform"])
     parser.add_argument("--only", help="comma-separated variant names")
-    parser.add_argument("--json", type=Path, help="write every run's figures here (kept after each run)")
+    parser.add_argument("--json", type=Path, help="write every run's figures here, after each run; a run "
+                                                  "already in it (same settings) is not run again")
     parser.add_argument("--report", type=Path, help="only print the table of a JSON written before")
     args = parser.parse_args()
     set_cpu_threads()
@@ -149,15 +150,24 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown variants {unknown}; choose from {list(VARIANTS)}")
     results: dict[str, list[dict]] = {}
+    settings = {"steps": args.steps, "layers": args.layers, "train": str(args.train), "test": str(args.test)}
+    if args.json and args.json.exists():   # resume: keep the runs of the same settings, skip them
+        saved = json.loads(args.json.read_text())
+        if {k: saved.get(k) for k in settings} != settings:
+            parser.error(f"{args.json} holds runs of other settings; choose another --json")
+        results = saved["results"]
     for name in names:
         for seed in seeds:
+            if any(run["seed"] == seed for run in results.get(name, [])):
+                log(f"== {name}, seed {seed}: in {args.json} already")
+                continue
             log(f"== {name}, seed {seed}")
             results.setdefault(name, []).append(run_variant(
                 name, *VARIANTS[name], seed, labelled_files([args.train]), labelled_files([args.test]),
                 args.steps, args.layers, log))
             if args.json:   # after every run: a session cut short keeps what has finished
-                args.json.write_text(json.dumps({"steps": args.steps, "seeds": args.seeds, "layers": args.layers,
-                                                 "train": str(args.train), "test": str(args.test),
+                done_seeds = sorted({run["seed"] for runs in results.values() for run in runs})
+                args.json.write_text(json.dumps({**settings, "seeds": ",".join(map(str, done_seeds)),
                                                  "results": results}, indent=1))
     report(results, args)
 
