@@ -71,7 +71,11 @@ def main() -> None:
           "pooled over points and seeds, nearest-sampled rule at 0.5.\n")
     print("| test scans | F1 trained without it | F1 trained with every kind | gap (95 % bootstrap over scans) |")
     print("|---|---|---|---|")
-    reference = json.loads(args.reference.read_text())["results"][REFERENCE] if args.reference else None
+    reference = None
+    if args.reference:   # the reference runs with the same seeds as these
+        seeds = {run["seed"] for run in runs}
+        reference = [run for run in json.loads(args.reference.read_text())["results"][REFERENCE]
+                     if run["seed"] in seeds]
     names = [p.stem for p in test]
     for label, keep in ((f"{args.kind} (unseen kind)", held_out), ("the other kinds", others)):
         mine = counts_of(runs, keep, names)

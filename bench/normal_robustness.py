@@ -6,7 +6,7 @@ perturbations of the paper's Table 2b, applied at test time to the installed mod
 The paper trains each setting; this measures what a user meets, a fixed model and normals that
 are noisier than its training's (a scanner with more range noise, a sparser scan). The settings:
 the model's own depth-gradient normals, 3D PCA normals, every normal tilted by U[0, 3 | 6 | 9]
-degrees, and 10 % or 20 % of them tilted by 30-50 degrees. The rule and threshold are the model's
+degrees, and 10 %, 20 % or all of them tilted by 30-50 degrees. The rule and threshold are the model's
 own; each gap to the unperturbed model comes with a paired bootstrap interval over test scans.
 """
 from __future__ import annotations
@@ -33,6 +33,9 @@ SETTINGS = {
     "uniform noise [0, 9] deg": {"normal_noise_deg": 9.0},
     "outliers 30-50 deg (10 %)": {"normal_outliers": 0.1},
     "outliers 30-50 deg (20 %)": {"normal_outliers": 0.2},
+    # Beyond the paper: every normal wrong, so every ray path is. What is left of the F1 is what
+    # the model gets without reflection geometry.
+    "outliers 30-50 deg (100 %)": {"normal_outliers": 1.0},
 }
 
 

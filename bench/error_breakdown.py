@@ -1,0 +1,76 @@
+"""Where the shipped model's errors are: real points removed and ghosts kept, by echo number.
+
+    .venv/bin/python -m bench.error_breakdown --seeds 1000-1003 [--kinds office,street]
+
+Regenerates the held-out test scans (`vpr synth` is deterministic, so they are the files of
+data/test, checked point for point) to get what the files do not store: each return's echo
+number within its pulse. A real return after the first one is light that went through glass (a
+transmitted return); a ghost is never a first return unless the reflector gave no surface
+return. The split says whether the false positives are the hard case the method exists for (a
+real room seen through a window, against its reflection) or something else.
+"""
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from model.checkpoint import load_bundle
+from model.clean import clean_points, set_cpu_threads
+from model.synth import generate_scan
+from model.synth.writer import scan_stem
+
+REFLECTOR_KINDS = "street,office,plaza,plant_room"
+
+
+def seed_range(text: str) -> list[int]:
+    first, _, last = text.partition("-")
+    return list(range(int(first), int(last or first) + 1))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--kinds", default=REFLECTOR_KINDS)
+    parser.add_argument("--seeds", type=seed_range, default=seed_range("1000-1003"))
+    parser.add_argument("--check", type=Path, default=Path("data/test"),
+                        help="directory whose files the regenerated scans must equal (skipped if absent)")
+    parser.add_argument("--model", type=Path)
+    args = parser.parse_args()
+    set_cpu_threads()
+    bundle = load_bundle(args.model).eval()
+    # (kind, class, first-or-later) -> [points, errors]
+    table: dict[tuple, list[int]] = defaultdict(lambda: [0, 0])
+    for kind in args.kinds.split(","):
+        for seed in args.seeds:
+            scan = generate_scan(kind, seed)
+            stored = args.check / f"{scan_stem(kind, seed)}.npy"
+            if stored.exists() and not np.array_equal(np.load(stored)[:, :3], scan.points):
+                raise SystemExit(f"{stored} is not the scan the generator gives for {kind} seed {seed}")
+            labels = clean_points(scan.points, bundle).labels.astype(bool)
+            virtual = scan.labels.astype(bool)
+            later = scan.echo > 0
+            for cls, members in (("real", ~virtual), ("virtual", virtual)):
+                wrong = labels != virtual
+                for echo_name, echo_mask in (("first return", ~later), ("later return", later)):
+                    cell = table[(kind, cls, echo_name)]
+                    cell[0] += int((members & echo_mask).sum())
+                    cell[1] += int((members & echo_mask & wrong).sum())
+    print(f"Model {bundle.name} ({bundle.pipeline.unprojection}, threshold {bundle.pipeline.threshold}); "
+          f"seeds {args.seeds[0]}-{args.seeds[-1]}. Errors are real points removed (false positives) and "
+          "ghosts kept (false negatives).\n")
+    print("| kind | real first returns: removed | real later returns (through glass): removed | "
+          "ghosts as later returns: kept | ghosts as first returns: kept | false positives that are later returns |")
+    print("|---|---|---|---|---|---|")
+    for kind in args.kinds.split(","):
+        rf, rl = table[(kind, "real", "first return")], table[(kind, "real", "later return")]
+        vl, vf = table[(kind, "virtual", "later return")], table[(kind, "virtual", "first return")]
+        share = lambda c: f"{c[1]:,} of {c[0]:,} ({c[1] / c[0]:.1%})" if c[0] else "-"   # noqa: E731
+        fp = rf[1] + rl[1]
+        print(f"| {kind} | {share(rf)} | {share(rl)} | {share(vl)} | {share(vf)} | "
+              f"{rl[1] / fp:.0%} |" if fp else f"| {kind} | {share(rf)} | {share(rl)} | {share(vl)} | {share(vf)} | - |")
+
+
+if __name__ == "__main__":
+    main()
