@@ -1,6 +1,6 @@
 """Seconds per stage of the method on these CPUs, from 1M to 10M points.
 
-    .venv/bin/python -m bench.pipeline_bench [--model PATH] [--sizes 1,10] [--skip-process]
+    .venv/bin/python -m bench.pipeline_bench [--model PATH] [--sizes 1,10] [--skip-process] [--installed-only]
 
 Stages timed in-process (best of two runs): projection (the Layer-Wise Nearest Point Map), normals, paths and
 features, one inference, unprojection. Then `vpr clean` as a whole process (start-up, reading and
@@ -78,6 +78,8 @@ def main() -> None:
     parser.add_argument("--model", type=Path, help="model for the whole-process runs (default: installed)")
     parser.add_argument("--sizes", default="1,10", help="millions of points")
     parser.add_argument("--skip-process", action="store_true")
+    parser.add_argument("--installed-only", action="store_true",
+                        help="only the installed model: no untrained 256 x 512 and 512 x 1024 rows")
     args = parser.parse_args()
     set_cpu_threads()
     sizes = [float(s) for s in args.sizes.split(",")]
@@ -86,8 +88,8 @@ def main() -> None:
     print("| pipeline | points | projection | normals | paths + features | inference | unprojection | total |")
     print("|---|---|---|---|---|---|---|---|")
     installed = load_bundle(args.model) if not args.skip_process else None
-    bundles = [("cpu preset, 256 x 512", untrained_bundle(256, 512)),
-               ("cpu preset, 512 x 1024", untrained_bundle(512, 1024))]
+    bundles = [] if args.installed_only else [("cpu preset, 256 x 512", untrained_bundle(256, 512)),
+                                              ("cpu preset, 512 x 1024", untrained_bundle(512, 1024))]
     if installed is not None:
         bundles.insert(0, (f"{installed.name}, {installed.pipeline.height} x {installed.pipeline.width}, "
                            f"{installed.pipeline.unprojection}", installed))

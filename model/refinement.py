@@ -78,9 +78,15 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     """
     num_layers, h, w = layer_map.ranges.shape
     hw = h * w
-    pix, rng = layers.pixel, layers.range
     flat_rng, flat_valid, flat_t_min = layer_map.ranges.ravel(), layer_map.valid.ravel(), layer_map.t_min.reshape(-1)
-    depth = rng - flat_t_min[pix]
+    depth = layers.range - flat_t_min[layers.pixel]
+    # Only points behind their first surface have an image; most candidates are first returns,
+    # and skipping them is most of this function's cost saved. The others' columns stay 0.
+    behind = np.flatnonzero(depth > MIRROR_MIN_DEPTH)
+    columns = [np.zeros(depth.size, dtype=np.float32) for _ in range(MIRROR_FEATURES)]
+    if behind.size == 0:
+        return columns
+    pix, depth = layers.pixel[behind], depth[behind]
     first = mirror.surface[pix]
     rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
     image = first + depth[:, None] * reflect(rays, mirror.normals[pix])
@@ -103,9 +109,10 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
                 nearest_gap = np.minimum(nearest_gap, np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.inf))
             t_min = flat_t_min.take(cell)
             free_space = np.maximum(free_space, np.where(inside & (t_min > 0), t_min - image_range, -np.inf))
-    has = (depth > MIRROR_MIN_DEPTH).astype(np.float32)
-    return [has, has * _clip_gap(nearest_gap, 1.0), has * _clip_gap(nearest_gap, 0.25),
-            has * _clip_gap(free_space, 2.0)]
+    for column, values in zip(columns, (np.ones(behind.size), _clip_gap(nearest_gap, 1.0),
+                                        _clip_gap(nearest_gap, 0.25), _clip_gap(free_space, 2.0))):
+        column[behind] = values
+    return columns
 
 
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
