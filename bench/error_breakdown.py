@@ -68,8 +68,8 @@ def main() -> None:
         vl, vf = table[(kind, "virtual", "later return")], table[(kind, "virtual", "first return")]
         share = lambda c: f"{c[1]:,} of {c[0]:,} ({c[1] / c[0]:.1%})" if c[0] else "-"   # noqa: E731
         fp = rf[1] + rl[1]
-        print(f"| {kind} | {share(rf)} | {share(rl)} | {share(vl)} | {share(vf)} | "
-              f"{rl[1] / fp:.0%} |" if fp else f"| {kind} | {share(rf)} | {share(rl)} | {share(vl)} | {share(vf)} | - |")
+        through_glass = f"{rl[1] / fp:.0%}" if fp else "-"
+        print(f"| {kind} | {share(rf)} | {share(rl)} | {share(vl)} | {share(vf)} | {through_glass} |")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.ablations import REFERENCE, VARIANTS, run_variant
+from bench.ablations import REFERENCE, VARIANTS, pooled_over_seeds, run_variant
 from cli.inputs import labelled_files
 from model.clean import set_cpu_threads
 from model.evaluation import bootstrap_f1_difference, metrics_from_counts
@@ -30,14 +30,12 @@ def counts_of(runs: list[dict], keep, test_names: list[str]) -> np.ndarray:
     names = runs[0].get("scans", test_names)
     if len(names) != len(runs[0]["nearest_sampled"]["per_scan"]):
         raise SystemExit("the reference runs were tested on other scans than --test")
-    total = np.sum([np.asarray(run["nearest_sampled"]["per_scan"]) for run in runs], axis=0)
-    chosen = [i for i, name in enumerate(names) if keep(name)]
-    return total[chosen]
+    _, total = pooled_over_seeds(runs, "nearest_sampled")
+    return total[[i for i, name in enumerate(names) if keep(name)]]
 
 
 def f1(counts: np.ndarray) -> float:
-    tp, fp, fn = (int(c) for c in counts.sum(0))
-    return metrics_from_counts(tp, fp, fn, 0)["f1"]
+    return metrics_from_counts(*(int(c) for c in counts.sum(0)), 0)["f1"]
 
 
 def main() -> None:

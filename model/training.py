@@ -416,6 +416,16 @@ def calibrate_threshold(bundle: ModelBundle, val: list[Sample]) -> tuple[float, 
     return best["threshold"], best
 
 
+def calibrate_and_validate(bundle: ModelBundle, val: list[Sample]) -> tuple[float, dict]:
+    """Sets the bundle's threshold from the validation scans and records the calibration and the
+    validation figures of every rule in its metadata; returns (threshold, best point)."""
+    threshold, best = calibrate_threshold(bundle, val)
+    bundle.pipeline = bundle.pipeline.model_copy(update={"threshold": threshold})
+    bundle.metadata["threshold_calibration"] = best
+    bundle.metadata["validation"] = evaluate_bundle(bundle, val)
+    return threshold, best
+
+
 def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path], pipeline: PipelineConfig,
         network: VirtualPointNet, config: TrainConfig, checkpoint: Path, name: str,
         log: Callable[[str], None] = print, cache: MapCache | None = None, progress: Progress | None = None,
@@ -472,11 +482,8 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
                        "refine_scans": [p.stem for p in refine_paths], "steps": config.steps,
                        "history": history, "train_config": config.model_dump()}
     if val:
-        threshold, best = calibrate_threshold(bundle, val)
-        bundle.pipeline = bundle.pipeline.model_copy(update={"threshold": threshold})
-        bundle.metadata["threshold_calibration"] = best
+        threshold, best = calibrate_and_validate(bundle, val)
         log(f"threshold {threshold:.2f} (validation F1 {best['f1']:.4f})")
-        bundle.metadata["validation"] = evaluate_bundle(bundle, val)
         figures = {rule: {k: round(m[k], 4) for k in ("precision", "recall", "f1")}
                    for rule, m in bundle.metadata["validation"].items()}
         if record is not None:

@@ -17,7 +17,7 @@ from pathlib import Path
 from cli.inputs import labelled_files
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
-from model.training import SampleLoader, TrainConfig, calibrate_threshold, evaluate_bundle, train_refinement
+from model.training import SampleLoader, TrainConfig, calibrate_and_validate, train_refinement
 
 
 def main() -> None:
@@ -40,13 +40,10 @@ def main() -> None:
     bundle = base
     bundle.name, bundle.refinement = args.name, head.eval()
     bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "refined"})
-    val = [loader.load(path) for path in val_paths]
-    threshold, best = calibrate_threshold(bundle, val)
-    bundle.pipeline = bundle.pipeline.model_copy(update={"threshold": threshold})
     bundle.metadata.pop("selection", None)
+    threshold, _ = calibrate_and_validate(bundle, [loader.load(path) for path in val_paths])
     bundle.metadata.update({
-        "refine_scans": [p.stem for p in refine], "threshold_calibration": best,
-        "validation": evaluate_bundle(bundle, val),
+        "refine_scans": [p.stem for p in refine],
         "head": {"network_of": origin,
                  "mirror_features": head.mirror, "refine_steps": args.steps,
                  "points_per_scan": config.refine_points_per_scan, "seconds": time.perf_counter() - started},
