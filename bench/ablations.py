@@ -2,7 +2,7 @@
 held-out synthetic scans, every variant trained from scratch with the same budget and seeds.
 
     .venv/bin/python -m bench.ablations --train data/train --test data/test --steps 1500 \
-        --seeds 0,1 [--only NAME,NAME] --json docs/results/ablations.json > docs/ablations.md
+        --seeds 0,1 [--only "NAME" "NAME"] --json docs/results/ablations.json > docs/ablations.md
 
 Every variant uses the shipped model's map settings (128 x 256, geometric layers, gradient
 normals) and the cpu preset; the seed sets the network's initial weights and the order of the
@@ -128,7 +128,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--seeds", default="0", help="comma-separated training seeds (default 0)")
     parser.add_argument("--layers", default="geometric", choices=["geometric", "uniform"])
-    parser.add_argument("--only", help="comma-separated variant names")
+    parser.add_argument("--only", nargs="+", help="variant names (some hold commas: one quoted name each)")
     parser.add_argument("--json", type=Path, help="write every run's figures here, after each run; a run "
                                                   "already in it (same settings) is not run again")
     parser.add_argument("--report", type=Path, help="only print the table of a JSON written before")
@@ -145,7 +145,7 @@ def main() -> None:
         args.train, args.test = saved["train"], saved["test"]
         report(saved["results"], args)
         return
-    names = [n.strip() for n in args.only.split(",")] if args.only else list(VARIANTS)
+    names = [n.strip() for n in args.only] if args.only else list(VARIANTS)
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         parser.error(f"unknown variants {unknown}; choose from {list(VARIANTS)}")

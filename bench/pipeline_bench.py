@@ -87,12 +87,11 @@ def main() -> None:
     print(f"torch threads: {torch.get_num_threads()}, cores: {os.cpu_count()}\n")
     print("| pipeline | points | projection | normals | paths + features | inference | unprojection | total |")
     print("|---|---|---|---|---|---|---|---|")
-    installed = load_bundle(args.model) if not args.skip_process else None
+    installed = load_bundle(args.model)
     bundles = [] if args.installed_only else [("cpu preset, 256 x 512", untrained_bundle(256, 512)),
                                               ("cpu preset, 512 x 1024", untrained_bundle(512, 1024))]
-    if installed is not None:
-        bundles.insert(0, (f"{installed.name}, {installed.pipeline.height} x {installed.pipeline.width}, "
-                           f"{installed.pipeline.unprojection}", installed))
+    bundles.insert(0, (f"{installed.name}, {installed.pipeline.height} x {installed.pipeline.width}, "
+                       f"{installed.pipeline.unprojection}", installed))
     for label, bundle in bundles:
         for size, points in clouds.items():
             print(stage_row(label, points, bundle), flush=True)

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from model.checkpoint import ModelBundle
-from model.inference import predict_cells, score_points
+from model.inference import REFINE_GATE, predict_cells, score_points
 from model.prepare import prepare
 from model.projection import check_points
 
@@ -53,8 +53,12 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     t2 = time.perf_counter()
     timings.update(inference=t1 - t0, unprojection=t2 - t1)
     labels = (scores >= threshold).astype(np.uint8)
+    warnings = []
+    if bundle.pipeline.unprojection == "refined" and threshold < REFINE_GATE:
+        warnings.append(f"threshold {threshold:g} is below the refinement gate {REFINE_GATE:g}: points whose "
+                        "neighbourhood has no cell at the gate are judged by cell probabilities, not by the head")
     return CleanResult(scores=scores, labels=labels, threshold=threshold,
-                       dropped_zero_range=prepared.layer_map.projection.dropped, seconds=timings)
+                       dropped_zero_range=prepared.layer_map.projection.dropped, seconds=timings, warnings=warnings)
 
 
 # A sensor origin this far from the points' centroid means a georeferenced file whose origin was
@@ -96,7 +100,7 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
     else:
         local, warnings = station_points(scan, station, origin)
         result = clean_points(local, bundle, threshold=threshold, progress=progress)
-        result.warnings = warnings
+        result.warnings = warnings + result.warnings
     result.stations = [{"name": station.name or f"station {station_index}", "points": int(len(station.index)),
                         "removed": result.removed, "pose_known": bool(station.pose_known),
                         "seconds": time.perf_counter() - started}]

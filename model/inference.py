@@ -14,7 +14,11 @@ from model.unprojection import (
 # Points per refinement chunk: measured on 1M points, 64k-point chunks (14 MB of features, in
 # cache) ran 0.64 s, 1M-point ones 1.3-1.9 s.
 REFINE_CHUNK = 1 << 16
-REFINE_GATE = 0.02
+# Measured on the validation and test scans with vpr-cpu-v4: gates from 0.02 to 0.3 give the same
+# pooled F1 to 3 decimals (0.02 -> 0.1: test F1 0.7872 -> 0.7871), and 0.1 sends a fifth fewer points
+# through the head than 0.02. Scores below the gate are cell probabilities, not the head's, so a
+# refined threshold under it means little (clean_points warns).
+REFINE_GATE = 0.1
 
 
 def neighbourhood_max(image: np.ndarray) -> np.ndarray:

@@ -83,6 +83,18 @@ def test_the_gate_only_skips_points_far_from_any_likely_ghost(monkeypatch):
     assert np.array_equal(gated[skipped], nearby[skipped]) and (gated[skipped] < gate).all()
 
 
+def test_a_refined_threshold_below_the_gate_is_warned_about():
+    from model.clean import clean_points
+
+    bundle = plumbing_bundle()
+    bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "refined"})
+    points, _ = mirror_room()
+    low = clean_points(points, bundle, threshold=inference.REFINE_GATE / 2)
+    assert len(low.warnings) == 1 and "below the refinement gate" in low.warnings[0]
+    assert not clean_points(points, bundle, threshold=0.5).warnings
+    assert not clean_points(points, bundle.with_rule("eq5", inference.REFINE_GATE / 2)).warnings
+
+
 def test_a_bundle_with_another_rule_takes_the_threshold_calibrated_for_it():
     from model.errors import ScanInputError
 
