@@ -11,7 +11,7 @@ from model.config import PipelineConfig
 from model.errors import ModelNotInstalledError, ScanInputError
 from model.file_hash import file_sha256
 from model.network import NetworkConfig, VirtualPointNet
-from model.refinement import RefinementHead
+from model.refinement import MIRROR_COLUMNS, RefinementHead
 
 FORMAT = "vpr-model/1"
 UNPROJECTION_RULES = ("eq5", "nearest_sampled", "refined")
@@ -100,8 +100,11 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
     network.load_state_dict(payload["network"])
     refinement = None
     if payload["refinement"] is not None:
-        refinement = RefinementHead(payload["refinement"]["in_features"],
-                                    mirror=payload["refinement"].get("mirror", False))
+        mirror = int(payload["refinement"].get("mirror", 0))
+        if mirror and mirror not in MIRROR_COLUMNS:
+            raise ScanInputError(f"{path}: its refinement head reads mirror features of version {mirror}, which "
+                                 f"this vpr does not know (it knows {sorted(MIRROR_COLUMNS)}); update vpr")
+        refinement = RefinementHead(payload["refinement"]["in_features"], mirror=mirror)
         refinement.load_state_dict(payload["refinement"]["state"])
     return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),

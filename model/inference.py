@@ -59,7 +59,7 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         # probability as its score (below the gate, so below any sensible threshold). Most of
         # a scan is such points, and the head's ~50 features a point are what it costs.
         tables = MapTables.of(prob)
-        mirror = MirrorGeometry.of(prepared) if bundle.refinement.mirror else None
+        mirror = MirrorGeometry.of(prepared, bundle.refinement.mirror) if bundle.refinement.mirror else None
         nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
         sorted_scores = nearby[layer_map.sorted_pixel]
         candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)

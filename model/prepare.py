@@ -22,6 +22,9 @@ class PreparedMap:
     normals: np.ndarray          # (H, W, 3)
     features: np.ndarray         # (L, F, H, W) float32
     keys: list[PathKeys]         # one per block level, finest first
+    # The kept points in the map's sorted order (float32): the refinement head's mirror features
+    # reflect each point itself, not its pixel's ray, in the first surface's plane.
+    points: np.ndarray           # (M, 3) float32
 
 
 def build_map(points: np.ndarray, config: PipelineConfig) -> LayerMap:
@@ -52,7 +55,8 @@ def prepare(points: np.ndarray, config: PipelineConfig, levels: list[int],
     t3 = clock()
     if timings is not None:
         timings.update(projection=t1 - t0, normals=t2 - t1, paths_and_features=t3 - t2)
-    return PreparedMap(layer_map, surface, normals, features, keys)
+    return PreparedMap(layer_map, surface, normals, features, keys,
+                       points[layer_map.order].astype(np.float32))
 
 
 def batch_csr(keys_per_sample: list[PathKeys]) -> PathCSR:

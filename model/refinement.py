@@ -11,6 +11,7 @@ Heads trained since vpr-cpu-v4 also read the reflection geometry of each point d
 (`mirror_columns`): where its mirror image across its pixel's first surface lies, and whether the
 scan has a return there. The trained network barely uses the ray paths (perturbing every normal
 costs the v3 model 0.007 F1, docs/RESULTS.md), so the head is given the evidence in plain form.
+The head's `mirror` number says which version of these columns it was trained on (MIRROR_COLUMNS).
 """
 from __future__ import annotations
 
@@ -26,7 +27,14 @@ from model.unprojection import SortedPointLayers, layer_cumsum, own_layer_mean
 
 NEIGHBOUR_OFFSETS = [(du, dv) for dv in (-1, 0, 1) for du in (-1, 0, 1) if (du, dv) != (0, 0)]
 GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
-MIRROR_FEATURES = 4
+# Versions of the mirror columns, and how many each gives. 1 (vpr-cpu-v4): the image of a point is
+# taken along its pixel's first-surface ray, which at 1.4 degree pixels puts it up to decimetres off
+# at 20 m. 2: the point itself is reflected in the first surface's plane (exact for a planar
+# reflector); the free space is also read at the image's own pixel, not only the 3 x 3 best, and a
+# pixel without a return (sky) counts as free.
+MIRROR_COLUMNS = {1: 4, 2: 5}
+MIRROR_VERSION = 2            # what heads are trained with now
+MIRROR_FEATURES = MIRROR_COLUMNS[MIRROR_VERSION]
 # A return less than this behind its pixel's first one is taken as the same surface (as the ray
 # paths' min_span): it has no mirror image to look for.
 MIRROR_MIN_DEPTH = 0.5
@@ -57,24 +65,32 @@ class MirrorGeometry:
 
     surface: np.ndarray   # (H * W, 3) float64, sensor frame
     normals: np.ndarray   # (H * W, 3) unit, 0 where the pixel has no return
+    points: np.ndarray    # (M, 3) float32 the kept points in the map's sorted order
+    version: int = MIRROR_VERSION
 
     @classmethod
-    def of(cls, prepared) -> "MirrorGeometry":
-        return cls(prepared.surface.points.reshape(-1, 3), prepared.normals.reshape(-1, 3))
+    def of(cls, prepared, version: int = MIRROR_VERSION) -> "MirrorGeometry":
+        if version not in MIRROR_COLUMNS:
+            raise ValueError(f"unknown mirror feature version {version}; known: {sorted(MIRROR_COLUMNS)}")
+        return cls(prepared.surface.points.reshape(-1, 3), prepared.normals.reshape(-1, 3), prepared.points,
+                   version)
 
 
 def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGeometry) -> list[np.ndarray]:
-    """MIRROR_FEATURES columns: is there a return where the point would really be, were it a reflection?
+    """MIRROR_COLUMNS[mirror.version] columns: is there a return where the point would really be,
+    were it a reflection?
 
-    A return s metres behind its pixel's first surface p_1, if virtual, is the image of a real
-    point at q = p_1 + s r_bar (Eq. 3-4; r_bar the ray reflected in the surface's normal). At q's
+    A return x behind its pixel's first surface p_1 (normal n), if virtual, is the image of a real
+    point q = x - 2 ((x - p_1) . n) n, its reflection in that plane (version 1 took
+    q = p_1 + s r_bar, s = ||x|| - ||p_1||, r_bar the pixel's ray reflected in n: Eq. 3-4). At q's
     pixel and its eight neighbours we look for a sampled return at q's range, in the layers whose
     reference distances bracket it (a layer samples the return nearest its distance, so a return
     at that range is in one of them: 27 lookups, not 9 x L), and at the first surface there: in
     front of q (the view to q is blocked, nothing known), or behind it (the scanner saw through q:
     nothing is there, so the point is not an image). Columns: the point has a mirror image;
     the gap to the nearest return at q's range, squashed at 1 m and at 0.25 m; the free space
-    beyond q.
+    beyond q, the most over the 3 x 3 pixels. Version 2 adds the free space at q's own pixel, and
+    counts a pixel without a return, in a row the scanner covered, as seen through to any range.
     """
     num_layers, h, w = layer_map.ranges.shape
     hw = h * w
@@ -83,13 +99,17 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     # Only points behind their first surface have an image; most candidates are first returns,
     # and skipping them is most of this function's cost saved. The others' columns stay 0.
     behind = np.flatnonzero(depth > MIRROR_MIN_DEPTH)
-    columns = [np.zeros(depth.size, dtype=np.float32) for _ in range(MIRROR_FEATURES)]
+    columns = [np.zeros(depth.size, dtype=np.float32) for _ in range(MIRROR_COLUMNS[mirror.version])]
     if behind.size == 0:
         return columns
     pix, depth = layers.pixel[behind], depth[behind]
-    first = mirror.surface[pix]
-    rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
-    image = first + depth[:, None] * reflect(rays, mirror.normals[pix])
+    first, normal = mirror.surface[pix], mirror.normals[pix]
+    if mirror.version == 1:
+        rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
+        image = first + depth[:, None] * reflect(rays, normal)
+    else:
+        point = mirror.points[layers.position[behind]].astype(np.float64)
+        image = point - (2.0 * np.einsum("ij,ij->i", point - first, normal))[:, None] * normal
     image_range = np.linalg.norm(image, axis=1)
     safe = np.maximum(image_range, 1e-9)
     u, v = angles_to_pixels(np.arctan2(image[:, 1], image[:, 0]),
@@ -97,6 +117,8 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     above = np.searchsorted(layer_map.ref_dists, image_range)
     nearest_gap = np.full(pix.size, np.inf)
     free_space = np.full(pix.size, -np.inf)
+    own_free = None
+    scanned_row = (layer_map.t_min > 0).any(axis=1)
     for dv in (-1, 0, 1):
         nv = v + dv
         inside = (nv >= 0) & (nv < h)
@@ -108,10 +130,20 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
                 ok = inside & flat_valid.take(flat)
                 nearest_gap = np.minimum(nearest_gap, np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.inf))
             t_min = flat_t_min.take(cell)
-            free_space = np.maximum(free_space, np.where(inside & (t_min > 0), t_min - image_range, -np.inf))
-    for column, values in zip(columns, (np.ones(behind.size), _clip_gap(nearest_gap, 1.0),
-                                        _clip_gap(nearest_gap, 0.25), _clip_gap(free_space, 2.0))):
-        column[behind] = values
+            if mirror.version >= 2:
+                # No return in a row the scanner covered: the pulse found nothing within its range
+                # (sky, open space), so the scanner saw through q. Rows it never covered say nothing.
+                t_min = np.where((t_min == 0) & scanned_row[np.clip(nv, 0, h - 1)], np.inf, t_min)
+            free = np.where(inside & (t_min > 0), t_min - image_range, -np.inf)
+            free_space = np.maximum(free_space, free)
+            if du == dv == 0:
+                own_free = free
+    values = [np.ones(behind.size), _clip_gap(nearest_gap, 1.0), _clip_gap(nearest_gap, 0.25),
+              _clip_gap(free_space, 2.0)]
+    if mirror.version >= 2:
+        values.append(_clip_gap(own_free, 2.0))
+    for column, value in zip(columns, values):
+        column[behind] = value
     return columns
 
 
@@ -187,10 +219,12 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
 class RefinementHead(nn.Module):
     """A small MLP over `point_features`: per-point logit of being virtual."""
 
-    def __init__(self, in_features: int, hidden: int = 48, mirror: bool = False):
+    def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0):
         super().__init__()
         self.in_features = in_features
-        self.mirror = mirror   # reads mirror_columns (heads trained since vpr-cpu-v4)
+        # The version of mirror_columns it reads (MIRROR_COLUMNS), 0 for none (heads before
+        # vpr-cpu-v4). Files of v4 saved True, which is version 1.
+        self.mirror = int(mirror)
         self.mlp = nn.Sequential(
             nn.Linear(in_features, hidden), nn.GELU(),
             nn.Linear(hidden, hidden), nn.GELU(),

@@ -32,7 +32,7 @@ from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import PreparedMap, batch_csr, prepare
 from model.progress import Progress
 from model.ray_paths import PathKeys
-from model.refinement import MirrorGeometry, RefinementHead, point_features
+from model.refinement import MIRROR_VERSION, MirrorGeometry, RefinementHead, point_features
 from model.unprojection import cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled
 
 
@@ -356,7 +356,7 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
     if progress is not None:
         progress.start("refine", config.refine_steps)
-    head = RefinementHead(feats.shape[1], mirror=True)
+    head = RefinementHead(feats.shape[1], mirror=MIRROR_VERSION)
     optimizer = torch.optim.AdamW(head.parameters(), lr=2e-3, weight_decay=1e-4)
     batch = 8192
     for step in range(config.refine_steps):

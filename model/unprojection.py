@@ -30,6 +30,7 @@ def eq5_layers(ranges: np.ndarray, ref_dists: np.ndarray) -> np.ndarray:
 class SortedPointLayers:
     """For every kept point, in the map's sorted order: its pixel, range and related layers."""
 
+    position: np.ndarray     # (M,) the point's place in the map's sorted order
     pixel: np.ndarray        # (M,) flat pixel
     range: np.ndarray        # (M,) float64
     nearest: np.ndarray      # (M,) layer whose sampled range is nearest (one of the own layers)
@@ -57,7 +58,8 @@ def sorted_point_layers(layer_map: LayerMap, positions: slice | np.ndarray = sli
     gap_above = np.where(above < num_layers, above_range - rng, np.inf)
     hidden_choice = np.where(gap_below <= gap_above, below, above)
     nearest = np.where(count > 0, first, np.clip(hidden_choice, 0, num_layers - 1))
-    return SortedPointLayers(pixel=pixel, range=rng, nearest=nearest, own_first=first, own_count=count,
+    position = np.arange(layer_map.order.size)[positions] if isinstance(positions, slice) else np.asarray(positions)
+    return SortedPointLayers(position=position, pixel=pixel, range=rng, nearest=nearest, own_first=first, own_count=count,
                              below=below, above=above, eq5=eq5_layers(rng, layer_map.ref_dists))
 
 

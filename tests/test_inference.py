@@ -5,19 +5,20 @@ import torch
 
 from model import inference
 from model.checkpoint import ModelBundle, load_bundle, save_bundle
+from model.errors import ScanInputError
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import prepare
-from model.refinement import GEOMETRY_FEATURES, MIRROR_FEATURES, RefinementHead
+from model.refinement import GEOMETRY_FEATURES, MIRROR_COLUMNS, MIRROR_VERSION, RefinementHead
 from tests.conftest import mirror_room
 
 
-def plumbing_bundle(mirror: bool = True) -> ModelBundle:
-    """Untrained weights (plumbing only); `mirror`: a head that reads the mirror features (as
-    heads trained now do) or one of the heads trained before them (vpr-cpu-v3)."""
+def plumbing_bundle(mirror: int = MIRROR_VERSION) -> ModelBundle:
+    """Untrained weights (plumbing only); `mirror`: the version of the mirror features its head
+    reads (as heads trained now do, or vpr-cpu-v4's version 1), or 0 for none (vpr-cpu-v3)."""
     torch.manual_seed(0)
     config = NetworkConfig.preset("cpu")
-    head = RefinementHead(GEOMETRY_FEATURES + MIRROR_FEATURES * mirror + config.channels[-1], mirror=mirror)
+    head = RefinementHead(GEOMETRY_FEATURES + MIRROR_COLUMNS.get(mirror, 0) + config.channels[-1], mirror=mirror)
     return ModelBundle("untrained", PipelineConfig(height=64, width=128, normals="gradient"),
                        VirtualPointNet(config), head).eval()
 
@@ -36,14 +37,14 @@ def test_every_rule_scores_every_point_and_chunks_do_not_matter(monkeypatch):
     assert np.allclose(inference.score_points(bundle, prepared, prob, cell_feats, "refined"), whole, atol=1e-6)
 
 
-@pytest.mark.parametrize("mirror", [True, False])
+@pytest.mark.parametrize("mirror", [0, 1, 2])
 def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path, mirror):
     bundle = plumbing_bundle(mirror)
     path = tmp_path / "m.pt"
     digest = save_bundle(bundle, path)
     loaded = load_bundle(path)
     assert loaded.sha256 == digest and loaded.pipeline == bundle.pipeline
-    assert loaded.refinement.mirror is mirror
+    assert loaded.refinement.mirror == mirror
     points, _ = mirror_room()
     prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
     a, cell_feats = inference.predict_cells(bundle, prepared)
@@ -51,6 +52,19 @@ def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path, mirror):
     assert np.array_equal(a, b)
     scores = [inference.score_points(m, prepared, a, cell_feats, "refined") for m in (bundle, loaded)]
     assert np.array_equal(*scores)
+
+
+def test_files_of_v4_and_of_an_unknown_mirror_version_load_as_they_should(tmp_path):
+    payload_path = tmp_path / "m.pt"
+    save_bundle(plumbing_bundle(1), payload_path)
+    payload = torch.load(payload_path, weights_only=False)
+    payload["refinement"]["mirror"] = True                  # what vpr-cpu-v4's file holds
+    torch.save(payload, payload_path)
+    assert load_bundle(payload_path).refinement.mirror == 1
+    payload["refinement"]["mirror"] = max(MIRROR_COLUMNS) + 1
+    torch.save(payload, payload_path)
+    with pytest.raises(ScanInputError, match="mirror features of version"):
+        load_bundle(payload_path)
 
 
 def test_neighbourhood_max_wraps_in_azimuth_not_in_elevation():

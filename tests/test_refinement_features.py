@@ -1,10 +1,11 @@
 """The refinement head's mirror features: a reflection has a real return at its mirror image, a
 point seen through glass has free space there."""
 import numpy as np
+import pytest
 
 from model.config import PipelineConfig
 from model.prepare import prepare
-from model.refinement import MIRROR_FEATURES, MirrorGeometry, mirror_columns, point_features
+from model.refinement import MIRROR_COLUMNS, MirrorGeometry, mirror_columns, point_features
 from model.unprojection import sorted_point_layers
 from tests.conftest import mirror_room
 
@@ -20,12 +21,15 @@ def room_with_a_window_view(seed=0):
     return np.concatenate([points, behind]), np.concatenate([labels, np.full(len(behind), 2, np.uint8)])
 
 
-def test_a_reflection_finds_a_return_at_its_mirror_image_and_a_view_through_glass_does_not():
+@pytest.mark.parametrize("version", sorted(MIRROR_COLUMNS))
+def test_a_reflection_finds_a_return_at_its_mirror_image_and_a_view_through_glass_does_not(version):
     points, labels = room_with_a_window_view()
     prepared = prepare(points, PIPELINE, [0])
     layer_map = prepared.layer_map
     layers = sorted_point_layers(layer_map)
-    has, gap_1m, gap_25cm, free = mirror_columns(layer_map, layers, MirrorGeometry.of(prepared))
+    columns = mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, version))
+    assert len(columns) == MIRROR_COLUMNS[version]
+    has, gap_1m, gap_25cm, free = columns[:4]
     sorted_labels = labels[layer_map.order]
     ghost, window = (sorted_labels == 1) & (has == 1), (sorted_labels == 2) & (has == 1)
     # Both lie behind the wall, so both have a mirror image to look for.
@@ -50,6 +54,6 @@ def test_point_features_append_the_mirror_columns_only_when_asked():
     prob = np.random.default_rng(0).random(layer_map.ranges.shape).astype(np.float32)
     plain = point_features(layer_map, layers, prob)
     with_mirror = point_features(layer_map, layers, prob, mirror=MirrorGeometry.of(prepared))
-    assert with_mirror.shape == (plain.shape[0], plain.shape[1] + MIRROR_FEATURES)
+    assert with_mirror.shape == (plain.shape[0], plain.shape[1] + MIRROR_COLUMNS[MirrorGeometry.of(prepared).version])
     np.testing.assert_array_equal(with_mirror[:, :plain.shape[1]], plain)
     assert np.isfinite(with_mirror).all() and (np.abs(with_mirror[:, plain.shape[1]:]) <= 1).all()
