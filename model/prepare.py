@@ -55,8 +55,16 @@ def prepare(points: np.ndarray, config: PipelineConfig, levels: list[int],
     t3 = clock()
     if timings is not None:
         timings.update(projection=t1 - t0, normals=t2 - t1, paths_and_features=t3 - t2)
-    return PreparedMap(layer_map, surface, normals, features, keys,
-                       points[layer_map.order].astype(np.float32))
+    return PreparedMap(layer_map, surface, normals, features, keys, gather_float32(points, layer_map.order))
+
+
+def gather_float32(points: np.ndarray, order: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
+    """points[order] as float32, a million rows at a time: the float64 gather of a 10M-point scan
+    at once would be a 240 MB temporary for a 120 MB result."""
+    out = np.empty((order.size, 3), dtype=np.float32)
+    for start in range(0, order.size, chunk):
+        out[start:start + chunk] = points[order[start:start + chunk]]
+    return out
 
 
 def batch_csr(keys_per_sample: list[PathKeys]) -> PathCSR:

@@ -41,8 +41,11 @@ MIRROR_MIN_DEPTH = 0.5
 
 
 def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
-    """Range differences squashed to (-1, 1): what matters is near or far, within metres."""
-    return np.tanh(np.nan_to_num(gap, posinf=1e3, neginf=-1e3) / scale)
+    """Range differences squashed to [-1, 1]: what matters is near or far, within metres. In
+    float32 (numpy's float32 tanh is several times faster than float64's, and the features are
+    float32 anyway); +-inf (nothing there) gives +-1, NaN gives 0."""
+    squashed = np.tanh(np.multiply(gap, np.float32(1.0 / scale), dtype=np.float32))
+    return np.nan_to_num(squashed, copy=False)
 
 
 @dataclass(frozen=True)
@@ -115,8 +118,9 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     u, v = angles_to_pixels(np.arctan2(image[:, 1], image[:, 0]),
                             np.arcsin(np.clip(image[:, 2] / safe, -1.0, 1.0)), h, w)
     above = np.searchsorted(layer_map.ref_dists, image_range)
-    nearest_gap = np.full(pix.size, np.inf)
-    free_space = np.full(pix.size, -np.inf)
+    image_range = image_range.astype(np.float32)   # the lookups below compare with float32 maps
+    nearest_gap = np.full(pix.size, np.inf, dtype=np.float32)
+    free_space = np.full(pix.size, -np.inf, dtype=np.float32)
     own_free = None
     scanned_row = (layer_map.t_min > 0).any(axis=1)
     for dv in (-1, 0, 1):
@@ -128,13 +132,13 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
             for layer in (above - 1, above, above + 1):
                 flat = np.clip(layer, 0, num_layers - 1) * hw + cell
                 ok = inside & flat_valid.take(flat)
-                nearest_gap = np.minimum(nearest_gap, np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.inf))
+                nearest_gap = np.minimum(nearest_gap, np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.float32(np.inf)))
             t_min = flat_t_min.take(cell)
             if mirror.version >= 2:
                 # No return in a row the scanner covered: the pulse found nothing within its range
                 # (sky, open space), so the scanner saw through q. Rows it never covered say nothing.
-                t_min = np.where((t_min == 0) & scanned_row[np.clip(nv, 0, h - 1)], np.inf, t_min)
-            free = np.where(inside & (t_min > 0), t_min - image_range, -np.inf)
+                t_min = np.where((t_min == 0) & scanned_row[np.clip(nv, 0, h - 1)], np.float32(np.inf), t_min)
+            free = np.where(inside & (t_min > 0), t_min - image_range, np.float32(-np.inf))
             free_space = np.maximum(free_space, free)
             if du == dv == 0:
                 own_free = free
@@ -164,7 +168,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     # Gathers by flat index (layer * H * W + pixel) into the raveled maps: np.take on one index
     # array is several times faster than 2-D fancy indexing, and each index serves three maps.
     flat_prob, flat_rng, flat_valid = prob.ravel(), layer_map.ranges.ravel(), layer_map.valid.ravel()
-    pix, rng = layers.pixel, layers.range
+    # float32 throughout: mixing in the float64 ranges would double every column's arithmetic.
+    pix, rng = layers.pixel, layers.range.astype(np.float32)
     t_min = layer_map.t_min.reshape(-1)[pix]
     t_max = layer_map.t_max.reshape(-1)[pix]
     below = np.clip(layers.below, 0, num_layers - 1) * hw + pix
@@ -175,10 +180,10 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     has_above = (layers.above < num_layers).astype(np.float32)
 
     columns = [
-        rng / 50.0,
+        rng * np.float32(1 / 50.0),
         _clip_gap(rng - t_min, 10.0),
         _clip_gap(t_max - rng, 10.0),
-        np.log1p(layer_map.count.reshape(-1)[pix]) / 3.0,
+        np.log1p(layer_map.count.reshape(-1)[pix], dtype=np.float32) * np.float32(1 / 3.0),
         (layers.own_count > 0).astype(np.float32),
         own_layer_mean(layer_map, prob, layers, tables.cumulative),
         _clip_gap(np.abs(flat_rng.take(layers.nearest * hw + pix) - rng)),
@@ -221,7 +226,7 @@ class RefinementHead(nn.Module):
 
     def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0):
         super().__init__()
-        self.in_features = in_features
+        self.in_features, self.hidden = in_features, hidden
         # The version of mirror_columns it reads (MIRROR_COLUMNS), 0 for none (heads before
         # vpr-cpu-v4). Files of v4 saved True, which is version 1.
         self.mirror = int(mirror)

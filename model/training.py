@@ -52,6 +52,9 @@ class TrainConfig(BaseModel):
     seed: int = 0
     refine_steps: int = 1500
     refine_points_per_scan: int = 60000
+    # The head's width. 48 through vpr-cpu-v4; wider heads trained longer did better on validation
+    # (docs/RESULTS.md, "The refinement head's size") at a cost per candidate point.
+    refine_hidden: int = 48
 
 
 @dataclass
@@ -349,6 +352,9 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
     return torch.from_numpy(np.concatenate(feats)), torch.from_numpy(np.concatenate(labels).astype(np.float32))
 
 
+REFINE_LR = 2e-3
+
+
 def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: PipelineConfig,
                      config: TrainConfig, log: Callable[[str], None] = print, loader: SampleLoader | None = None,
                      progress: Progress | None = None, record: Callable[[dict], None] | None = None) -> RefinementHead:
@@ -356,8 +362,11 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
     if progress is not None:
         progress.start("refine", config.refine_steps)
-    head = RefinementHead(feats.shape[1], mirror=MIRROR_VERSION)
-    optimizer = torch.optim.AdamW(head.parameters(), lr=2e-3, weight_decay=1e-4)
+    head = RefinementHead(feats.shape[1], hidden=config.refine_hidden, mirror=MIRROR_VERSION)
+    optimizer = torch.optim.AdamW(head.parameters(), lr=REFINE_LR, weight_decay=1e-4)
+    # Cosine decay to a twentieth: long head runs (9,000 steps and more) kept improving with it.
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, max(config.refine_steps, 1),
+                                                          eta_min=REFINE_LR * 0.05)
     batch = 8192
     for step in range(config.refine_steps):
         idx = torch.from_numpy(rng.integers(0, feats.shape[0], batch))
@@ -367,6 +376,7 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        schedule.step()
         if progress is not None:
             progress.update(step + 1, loss.item())
         if (step + 1) % 500 == 0:

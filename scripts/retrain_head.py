@@ -1,7 +1,7 @@
 """Retrain only the refinement head of a model file, its network frozen, and calibrate the threshold.
 
     .venv/bin/python scripts/retrain_head.py model/weights/default.pt -o runs/cpu_v4.pt --name vpr-cpu-v4 \
-        --refine data/refine data/refine2 --val data/val [--steps 3000]
+        --refine data/refine data/refine2 --val data/val [--steps 3000] [--hidden 48]
 
 For a head with new features on a network that took hours to train (vpr-cpu-v4 is vpr-cpu-v3's
 network with a head that reads the mirror features). The network's metadata (its data, steps,
@@ -28,12 +28,14 @@ def main() -> None:
     parser.add_argument("--refine", type=Path, nargs="+", required=True)
     parser.add_argument("--val", type=Path, nargs="+", required=True)
     parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--hidden", type=int, default=48, help="the head's width")
     args = parser.parse_args()
     set_cpu_threads()
     started = time.perf_counter()
     base = load_bundle(args.model)
     origin = {"name": base.name, "sha256": base.sha256}
-    config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps})
+    config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps,
+                            "refine_hidden": args.hidden})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader)
@@ -45,7 +47,7 @@ def main() -> None:
     bundle.metadata.update({
         "refine_scans": [p.stem for p in refine],
         "head": {"network_of": origin,
-                 "mirror_features": head.mirror, "refine_steps": args.steps,
+                 "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden,
                  "points_per_scan": config.refine_points_per_scan, "seconds": time.perf_counter() - started},
     })
     print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")
