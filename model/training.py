@@ -360,19 +360,27 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
                      progress: Progress | None = None, record: Callable[[dict], None] | None = None) -> RefinementHead:
     rng = np.random.default_rng(config.seed + 1)
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
+    return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
+                    record=record)
+
+
+def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int, rng: np.random.Generator,
+             lr: float = REFINE_LR, log: Callable[[str], None] = print, progress: Progress | None = None,
+             record: Callable[[dict], None] | None = None) -> RefinementHead:
+    """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`."""
     if progress is not None:
-        progress.start("refine", config.refine_steps)
-    head = RefinementHead(feats.shape[1], hidden=config.refine_hidden, mirror=MIRROR_VERSION)
-    optimizer = torch.optim.AdamW(head.parameters(), lr=REFINE_LR, weight_decay=1e-4)
-    # Cosine decay to a twentieth: long head runs (9,000 steps and more) kept improving with it.
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, max(config.refine_steps, 1),
-                                                          eta_min=REFINE_LR * 0.05)
+        progress.start("refine", steps)
+    head = RefinementHead(feats.shape[1], hidden=hidden, mirror=MIRROR_VERSION)
+    optimizer = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-4)
+    # Cosine decay to a twentieth: long head runs (18,000 steps and more) kept improving with it.
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, max(steps, 1), eta_min=lr * 0.05)
     batch = 8192
-    for step in range(config.refine_steps):
+    mean_weight = target[:, 1].mean()
+    for step in range(steps):
         idx = torch.from_numpy(rng.integers(0, feats.shape[0], batch))
         logits = head(feats[idx])
         loss = torch.nn.functional.binary_cross_entropy_with_logits(
-            logits, target[idx, 0], weight=target[idx, 1] / target[:, 1].mean())
+            logits, target[idx, 0], weight=target[idx, 1] / mean_weight)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
