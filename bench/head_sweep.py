@@ -1,7 +1,7 @@
 """The refinement head's width and training steps against validation F1, on one frozen network.
 
     .venv/bin/python -m bench.head_sweep 48:3000 128:3000 128:9000 256:9000:1e-3 64:9000 64:18000 \
-        [--model model/weights/default.pt] [--refine data/refine data/refine2] [--val data/val]
+        [--activation gelu|relu] [--model model/weights/default.pt] [--refine data/refine data/refine2] [--val data/val]
 
 Each argument is HIDDEN:STEPS[:LR]. The features (refinement_data, 60,000 points a scan) are drawn
 once and shared; every head starts from torch seed 0 and draws its batches from numpy seed 1, so
@@ -39,6 +39,7 @@ def main() -> None:
     parser.add_argument("--refine", type=Path, nargs="+", default=[Path("data/refine"), Path("data/refine2")])
     parser.add_argument("--val", type=Path, nargs="+", default=[Path("data/val")])
     parser.add_argument("--points-per-scan", type=int, default=60000)
+    parser.add_argument("--activation", default="gelu", choices=["gelu", "relu"])
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
@@ -48,12 +49,14 @@ def main() -> None:
     feats, target = refinement_data(bundle.network.eval(), labelled_files(args.refine), bundle.pipeline,
                                     args.points_per_scan, np.random.default_rng(1), loader)
     print(f"{feats.shape[0]:,} training points, {feats.shape[1]} features, {time.perf_counter() - started:.0f} s\n")
+    print(f"{args.activation} heads\n")
     print("| hidden | steps | rate | validation F1 (refined) | threshold | seconds |\n|---|---|---|---|---|---|")
     bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "refined"})
     for hidden, steps, lr in args.configs:
         torch.manual_seed(0)
         started = time.perf_counter()
-        bundle.refinement = fit_head(feats, target, hidden, steps, np.random.default_rng(1), lr, log=lambda m: None)
+        bundle.refinement = fit_head(feats, target, hidden, steps, np.random.default_rng(1), lr, log=lambda m: None,
+                                     activation=args.activation)
         seconds = time.perf_counter() - started
         bundle.metadata.pop("selection", None)
         threshold, _ = calibrate_and_validate(bundle, val)

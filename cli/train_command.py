@@ -48,6 +48,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
     parser.add_argument("--refine-steps", type=int, default=1500)
     parser.add_argument("--refine-hidden", type=int, default=48, help="the refinement head's width")
+    parser.add_argument("--refine-activation", default="gelu", choices=["gelu", "relu"],
+                        help="the refinement head's activation (relu: about half the head's MLP time)")
     parser.add_argument("--lr-schedule", default="cosine", choices=["cosine", "constant"],
                         help="cosine: decay the learning rate to 5 %% of its start over the steps (default)")
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
@@ -135,6 +137,7 @@ def run_train(args: argparse.Namespace) -> int:
         network.load_state_dict(load_bundle(args.init).network.state_dict())
     pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals, layer_scheme=args.layers)
     config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
+                         refine_activation=args.refine_activation,
                          lr_schedule=args.lr_schedule)
     return _fit(args, pipeline, network, config, args.name)
 
@@ -151,5 +154,6 @@ def run_finetune(args: argparse.Namespace) -> int:
     base = load_bundle(args.model)
     base.network.train()
     config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
+                         refine_activation=args.refine_activation,
                          lr_schedule=args.lr_schedule)
     return _fit(args, base.pipeline, base.network, config, args.name or f"{base.name}-finetuned")

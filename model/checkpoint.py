@@ -69,7 +69,7 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
         "network": bundle.network.state_dict(),
         "refinement": None if bundle.refinement is None else {
             "in_features": bundle.refinement.in_features, "mirror": bundle.refinement.mirror,
-            "hidden": bundle.refinement.hidden,
+            "hidden": bundle.refinement.hidden, "activation": bundle.refinement.activation,
             "state": bundle.refinement.state_dict()},
         "metadata": bundle.metadata,
     }
@@ -106,7 +106,8 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
             raise ScanInputError(f"{path}: its refinement head reads mirror features of version {mirror}, which "
                                  f"this vpr does not know (it knows {sorted(MIRROR_COLUMNS)}); update vpr")
         refinement = RefinementHead(payload["refinement"]["in_features"], mirror=mirror,
-                                    hidden=payload["refinement"].get("hidden", 48))   # 48 before it was kept
+                                    hidden=payload["refinement"].get("hidden", 48),   # 48 before it was kept
+                                    activation=payload["refinement"].get("activation", "gelu"))
         refinement.load_state_dict(payload["refinement"]["state"])
     return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),

@@ -221,18 +221,26 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     return feats
 
 
+# Exact GELU (every head through vpr-cpu-v5) is half of a 64-wide head's time on CPU; ReLU is
+# nearly free.
+ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU}
+
+
 class RefinementHead(nn.Module):
     """A small MLP over `point_features`: per-point logit of being virtual."""
 
-    def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0):
+    def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0, activation: str = "gelu"):
         super().__init__()
-        self.in_features, self.hidden = in_features, hidden
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}")
+        self.in_features, self.hidden, self.activation = in_features, hidden, activation
         # The version of mirror_columns it reads (MIRROR_COLUMNS), 0 for none (heads before
         # vpr-cpu-v4). Files of v4 saved True, which is version 1.
         self.mirror = int(mirror)
+        act = ACTIVATIONS[activation]
         self.mlp = nn.Sequential(
-            nn.Linear(in_features, hidden), nn.GELU(),
-            nn.Linear(hidden, hidden), nn.GELU(),
+            nn.Linear(in_features, hidden), act(),
+            nn.Linear(hidden, hidden), act(),
             nn.Linear(hidden, 1))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:

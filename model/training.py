@@ -55,6 +55,7 @@ class TrainConfig(BaseModel):
     # The head's width. 48 through vpr-cpu-v4; wider heads trained longer did better on validation
     # (docs/RESULTS.md, "The refinement head's size") at a cost per candidate point.
     refine_hidden: int = 48
+    refine_activation: Literal["gelu", "relu"] = "gelu"
 
 
 @dataclass
@@ -361,16 +362,16 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
     rng = np.random.default_rng(config.seed + 1)
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
     return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
-                    record=record)
+                    record=record, activation=config.refine_activation)
 
 
 def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int, rng: np.random.Generator,
              lr: float = REFINE_LR, log: Callable[[str], None] = print, progress: Progress | None = None,
-             record: Callable[[dict], None] | None = None) -> RefinementHead:
+             record: Callable[[dict], None] | None = None, activation: str = "gelu") -> RefinementHead:
     """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`."""
     if progress is not None:
         progress.start("refine", steps)
-    head = RefinementHead(feats.shape[1], hidden=hidden, mirror=MIRROR_VERSION)
+    head = RefinementHead(feats.shape[1], hidden=hidden, mirror=MIRROR_VERSION, activation=activation)
     optimizer = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-4)
     # Cosine decay to a twentieth: long head runs (18,000 steps and more) kept improving with it.
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, max(steps, 1), eta_min=lr * 0.05)

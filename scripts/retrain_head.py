@@ -29,13 +29,14 @@ def main() -> None:
     parser.add_argument("--val", type=Path, nargs="+", required=True)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--hidden", type=int, default=48, help="the head's width")
+    parser.add_argument("--activation", default="gelu", choices=["gelu", "relu"])
     args = parser.parse_args()
     set_cpu_threads()
     started = time.perf_counter()
     base = load_bundle(args.model)
     origin = {"name": base.name, "sha256": base.sha256}
     config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps,
-                            "refine_hidden": args.hidden})
+                            "refine_hidden": args.hidden, "refine_activation": args.activation})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader)
@@ -47,7 +48,7 @@ def main() -> None:
     bundle.metadata.update({
         "refine_scans": [p.stem for p in refine],
         "head": {"network_of": origin,
-                 "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden,
+                 "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden, "activation": args.activation,
                  "points_per_scan": config.refine_points_per_scan, "seconds": time.perf_counter() - started},
     })
     print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")

@@ -34,7 +34,8 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     trained = tmp_path / "trained.pt"
     result = run_vpr("train", "--train", tmp_path / "room_a.npy", "--val", tmp_path / "room_b.ply",
                      "-o", trained, "--steps", "3", "--refine-steps", "3", "--height", "64", "--width", "128",
-                     "--name", "tiny", cache_home=tmp_path / "xdg")
+                     "--refine-hidden", "24", "--refine-activation", "relu", "--name", "tiny",
+                     cache_home=tmp_path / "xdg")
     assert result.returncode == 0, result.stderr
     # stderr is no terminal here: plain progress lines, no carriage returns; maps in the default cache.
     assert "\r" not in result.stderr
@@ -46,6 +47,7 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     assert "validation" in entries[-1]
     bundle = load_bundle(trained)
     assert bundle.name == "tiny" and bundle.refinement is not None
+    assert (bundle.refinement.hidden, bundle.refinement.activation) == (24, "relu")
     assert bundle.pipeline.unprojection == "refined" and bundle.metadata["steps"] == 3
     assert bundle.pipeline.layer_scheme == "geometric" and bundle.metadata["train_config"]["lr_schedule"] == "cosine"
     assert set(bundle.metadata["validation"]) >= {"eq5", "nearest_sampled", "refined", "ceiling_eq5"}

@@ -13,13 +13,13 @@ from model.refinement import GEOMETRY_FEATURES, MIRROR_COLUMNS, MIRROR_VERSION, 
 from tests.conftest import mirror_room
 
 
-def plumbing_bundle(mirror: int = MIRROR_VERSION, hidden: int = 48) -> ModelBundle:
+def plumbing_bundle(mirror: int = MIRROR_VERSION, hidden: int = 48, activation: str = "gelu") -> ModelBundle:
     """Untrained weights (plumbing only); `mirror`: the version of the mirror features its head
     reads (as heads trained now do, or vpr-cpu-v4's version 1), or 0 for none (vpr-cpu-v3)."""
     torch.manual_seed(0)
     config = NetworkConfig.preset("cpu")
     head = RefinementHead(GEOMETRY_FEATURES + MIRROR_COLUMNS.get(mirror, 0) + config.channels[-1], mirror=mirror,
-                          hidden=hidden)
+                          hidden=hidden, activation=activation)
     return ModelBundle("untrained", PipelineConfig(height=64, width=128, normals="gradient"),
                        VirtualPointNet(config), head).eval()
 
@@ -38,14 +38,16 @@ def test_every_rule_scores_every_point_and_chunks_do_not_matter(monkeypatch):
     assert np.allclose(inference.score_points(bundle, prepared, prob, cell_feats, "refined"), whole, atol=1e-6)
 
 
-@pytest.mark.parametrize("mirror,hidden", [(0, 48), (1, 48), (2, 48), (2, 80)])
-def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path, mirror, hidden):
-    bundle = plumbing_bundle(mirror, hidden)
+@pytest.mark.parametrize("mirror,hidden,activation", [(0, 48, "gelu"), (1, 48, "gelu"), (2, 48, "gelu"),
+                                                      (2, 80, "relu")])
+def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path, mirror, hidden, activation):
+    bundle = plumbing_bundle(mirror, hidden, activation)
     path = tmp_path / "m.pt"
     digest = save_bundle(bundle, path)
     loaded = load_bundle(path)
     assert loaded.sha256 == digest and loaded.pipeline == bundle.pipeline
     assert loaded.refinement.mirror == mirror and loaded.refinement.hidden == hidden
+    assert loaded.refinement.activation == activation
     points, _ = mirror_room()
     prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
     a, cell_feats = inference.predict_cells(bundle, prepared)
@@ -60,10 +62,11 @@ def test_files_of_v4_and_of_an_unknown_mirror_version_load_as_they_should(tmp_pa
     save_bundle(plumbing_bundle(1), payload_path)
     payload = torch.load(payload_path, weights_only=False)
     payload["refinement"]["mirror"] = True                  # what vpr-cpu-v4's file holds,
-    del payload["refinement"]["hidden"]                     # with a head 48 wide
+    del payload["refinement"]["hidden"]                     # with a head 48 wide,
+    del payload["refinement"]["activation"]                 # GELU
     torch.save(payload, payload_path)
-    assert load_bundle(payload_path).refinement.mirror == 1
-    assert load_bundle(payload_path).refinement.hidden == 48
+    head = load_bundle(payload_path).refinement
+    assert (head.mirror, head.hidden, head.activation) == (1, 48, "gelu")
     payload["refinement"]["mirror"] = max(MIRROR_COLUMNS) + 1
     torch.save(payload, payload_path)
     with pytest.raises(ScanInputError, match="mirror features of version"):
