@@ -221,8 +221,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     return feats
 
 
-# Exact GELU (every head through vpr-cpu-v5) is half of a 64-wide head's time on CPU; ReLU is
-# nearly free.
+# GELU: every head through vpr-cpu-v5. ReLU scored the same on validation (docs/RESULTS.md); its
+# speed gain was within this machine's noise (bench/head_cost.py).
 ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU}
 
 
