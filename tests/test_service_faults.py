@@ -15,7 +15,7 @@ from services.celery_config import RUN_JOB
 from services.storage import keys
 from tests.conftest import mirror_room
 from tests.service_client import Api
-from tests.stack import Stack
+from tests.stack import Stack, wait_for
 from tests.test_service_schedule import Receiver
 
 
@@ -94,6 +94,10 @@ def test_storage_outage_retries_the_job_and_uploads_get_503(faults, api, big_sca
     assert httpx.get(faults.url + "/readyz").status_code == 503
     time.sleep(max(0.0, 20 - (time.monotonic() - started)))
     faults.start_s3()
+    # As a load balancer would: poll once the API says it is ready again. S3 answering the
+    # stack's probe is not yet the API reaching it (one clean-clone run beside a training job got
+    # a 503 on the first poll after the restart).
+    wait_for(lambda: httpx.get(faults.url + "/readyz").status_code == 200, 60, "the API's readiness")
     assert api.wait(job["id"], timeout=240)["state"] == "succeeded"
 
 
