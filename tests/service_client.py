@@ -33,11 +33,17 @@ class Api:
         return response.json()
 
     def wait(self, job_id: str, timeout: float = 120, states=FINAL) -> dict:
+        """Polls until the job is in one of `states`. A 503 ("retry later": storage or Redis away)
+        is retried, as the API asks of its clients; any other error fails at once."""
         deadline = time.monotonic() + timeout
+        job = {"state": "unknown", "stage": "the API answered 503 throughout"}
         while time.monotonic() < deadline:
-            job = self.job(job_id)
-            if job["state"] in states:
-                return job
+            response = self.http.get(f"/v1/jobs/{job_id}")
+            if response.status_code != 503:
+                assert response.status_code == 200, response.text
+                job = response.json()
+                if job["state"] in states:
+                    return job
             time.sleep(0.25)
         raise TimeoutError(f"job {job_id} still {job['state']} ({job['stage']}) after {timeout} s")
 

@@ -94,9 +94,9 @@ def test_storage_outage_retries_the_job_and_uploads_get_503(faults, api, big_sca
     assert httpx.get(faults.url + "/readyz").status_code == 503
     time.sleep(max(0.0, 20 - (time.monotonic() - started)))
     faults.start_s3()
-    # As a load balancer would: poll once the API says it is ready again. S3 answering the
-    # stack's probe is not yet the API reaching it (one clean-clone run beside a training job got
-    # a 503 on the first poll after the restart).
+    # The restarted S3 server (SeaweedFS) can refuse connections again after it first answers:
+    # two clean-clone runs got a 503 on a job poll after /readyz was 200 again. api.wait retries
+    # 503s, as the API asks clients to; the job itself must still succeed.
     wait_for(lambda: httpx.get(faults.url + "/readyz").status_code == 200, 60, "the API's readiness")
     assert api.wait(job["id"], timeout=240)["state"] == "succeeded"
 
