@@ -69,14 +69,13 @@ class MirrorGeometry:
     surface: np.ndarray   # (H * W, 3) float64, sensor frame
     normals: np.ndarray   # (H * W, 3) unit, 0 where the pixel has no return
     points: np.ndarray    # (M, 3) float32 the kept points in the map's sorted order
-    version: int = MIRROR_VERSION
+    scanned_row: np.ndarray   # (H,) bool rows with any return: the rows the scanner covered
+    version: int = MIRROR_VERSION   # one of MIRROR_COLUMNS (load_bundle refuses others)
 
     @classmethod
     def of(cls, prepared, version: int = MIRROR_VERSION) -> "MirrorGeometry":
-        if version not in MIRROR_COLUMNS:
-            raise ValueError(f"unknown mirror feature version {version}; known: {sorted(MIRROR_COLUMNS)}")
         return cls(prepared.surface.points.reshape(-1, 3), prepared.normals.reshape(-1, 3), prepared.points,
-                   version)
+                   (prepared.layer_map.t_min > 0).any(axis=1), version)
 
 
 def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGeometry) -> list[np.ndarray]:
@@ -122,7 +121,6 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     nearest_gap = np.full(pix.size, np.inf, dtype=np.float32)
     free_space = np.full(pix.size, -np.inf, dtype=np.float32)
     own_free = None
-    scanned_row = (layer_map.t_min > 0).any(axis=1)
     for dv in (-1, 0, 1):
         nv = v + dv
         inside = (nv >= 0) & (nv < h)
@@ -137,7 +135,7 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
             if mirror.version >= 2:
                 # No return in a row the scanner covered: the pulse found nothing within its range
                 # (sky, open space), so the scanner saw through q. Rows it never covered say nothing.
-                t_min = np.where((t_min == 0) & scanned_row[np.clip(nv, 0, h - 1)], np.float32(np.inf), t_min)
+                t_min = np.where((t_min == 0) & mirror.scanned_row[np.clip(nv, 0, h - 1)], np.float32(np.inf), t_min)
             free = np.where(inside & (t_min > 0), t_min - image_range, np.float32(-np.inf))
             free_space = np.maximum(free_space, free)
             if du == dv == 0:
