@@ -1,6 +1,8 @@
 """Running a trained bundle on a prepared map: cell probabilities, then one score per input point."""
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import torch
 
@@ -19,6 +21,14 @@ REFINE_CHUNK = 1 << 16
 # through the head than 0.02. Scores below the gate are cell probabilities, not the head's, so a
 # refined threshold under it means little (clean_points warns).
 REFINE_GATE = 0.1
+
+
+def refinement_workers() -> int:
+    """Threads that score refinement chunks side by side: as many as torch's threads (set from the
+    cores the process owns, model.clean.set_cpu_threads). numpy computes a chunk's features on one
+    core and releases the GIL inside each array operation, so on two cores two chunks in flight
+    took the street scan's head from 0.36-0.39 s to 0.24-0.27 s (docs/PERFORMANCE.md)."""
+    return max(1, torch.get_num_threads())
 
 
 def neighbourhood_max(image: np.ndarray) -> np.ndarray:
@@ -64,11 +74,22 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         sorted_scores = nearby[layer_map.sorted_pixel]
         candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
         # In chunks: the point features for a 10M-point scan at once would be 2 GB, and the
-        # per-point layer bookkeeping another 0.7 GB.
-        for start in range(0, candidates.size, REFINE_CHUNK):
+        # per-point layer bookkeeping another 0.7 GB. Chunks write disjoint positions, so the
+        # threads share `sorted_scores` without a lock; at most `workers` chunks are in memory.
+        def score_chunk(start: int) -> None:
             positions = candidates[start:start + REFINE_CHUNK]
             feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables,
                                    mirror)
-            sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
+            with torch.inference_mode():
+                sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
+
+        starts = range(0, candidates.size, REFINE_CHUNK)
+        workers = min(refinement_workers(), len(starts))
+        if workers <= 1:
+            for start in starts:
+                score_chunk(start)
+        else:
+            with ThreadPoolExecutor(workers, thread_name_prefix="vpr-refine") as pool:
+                list(pool.map(score_chunk, starts))   # list(): re-raises a chunk's error here
         return scatter_to_input(layer_map, sorted_scores)
     raise ValueError(f"unknown unprojection rule {rule!r}")

@@ -136,9 +136,27 @@ def _sort_by_pixel_and_range(projection: Projection) -> tuple[np.ndarray, np.nda
     rng = projection.ranges[kept_idx]
     by_range = np.argsort(rng)
     pixel = projection.v[kept_idx] * projection.width + projection.u[kept_idx]
-    by_pixel = np.argsort(pixel[by_range], kind="stable")
+    by_pixel = stable_argsort_pixels(pixel[by_range])
     order_in_kept = by_range[by_pixel]
     return kept_idx[order_in_kept], pixel[order_in_kept], rng[order_in_kept]
+
+
+def stable_argsort_pixels(pixel: np.ndarray) -> np.ndarray:
+    """np.argsort(pixel, kind="stable") for pixel ids below 2**32, in 16-bit radix passes.
+
+    numpy's stable sort is a radix sort only for 16-bit and smaller integers; on int64 it is a
+    timsort, which on range-ordered (so scattered) pixel ids took 0.07 s at 1M points against
+    0.01 s for one 16-bit pass. Maps up to 65,536 pixels (128 x 256, 256 x 256) need one pass;
+    larger ones sort by the low 16 bits, then stably by the high 16 bits (least significant digit
+    first), which orders by the whole id and keeps equal ids in their input order.
+    """
+    if pixel.size == 0 or int(pixel.max()) < 1 << 16:
+        return np.argsort(pixel.astype(np.uint16), kind="stable")
+    if int(pixel.max()) >= 1 << 32:
+        return np.argsort(pixel, kind="stable")
+    by_low = np.argsort((pixel & 0xFFFF).astype(np.uint16), kind="stable")
+    by_high = np.argsort((pixel[by_low] >> 16).astype(np.uint16), kind="stable")
+    return by_low[by_high]
 
 
 def _segments(sorted_pixel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

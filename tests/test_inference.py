@@ -38,6 +38,27 @@ def test_every_rule_scores_every_point_and_chunks_do_not_matter(monkeypatch):
     assert np.allclose(inference.score_points(bundle, prepared, prob, cell_feats, "refined"), whole, atol=1e-6)
 
 
+def test_chunks_scored_side_by_side_give_the_serial_scores_and_raise_a_chunks_error(monkeypatch):
+    bundle = plumbing_bundle()
+    points, _ = mirror_room()
+    prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+    prob, cell_feats = inference.predict_cells(bundle, prepared)
+    monkeypatch.setattr(inference, "REFINE_CHUNK", 500)
+    monkeypatch.setattr(inference, "REFINE_GATE", 0.0)          # every point, so many chunks
+    scores = {}
+    for workers in (1, 3):
+        monkeypatch.setattr(inference, "refinement_workers", lambda: workers)
+        scores[workers] = inference.score_points(bundle, prepared, prob, cell_feats, "refined")
+    assert len(points) > 4 * 500
+    assert np.array_equal(scores[1], scores[3])
+
+    def broken(features):
+        raise RuntimeError("head failed on this chunk")
+    monkeypatch.setattr(bundle.refinement, "forward", broken)
+    with pytest.raises(RuntimeError, match="head failed"):
+        inference.score_points(bundle, prepared, prob, cell_feats, "refined")
+
+
 @pytest.mark.parametrize("mirror,hidden,activation", [(0, 48, "gelu"), (1, 48, "gelu"), (2, 48, "gelu"),
                                                       (2, 80, "relu")])
 def test_a_saved_bundle_loads_with_the_same_behaviour(tmp_path, mirror, hidden, activation):

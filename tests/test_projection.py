@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from model.errors import ScanInputError
-from model.projection import erp_pixels, interval_map, layerwise_nearest_map, project
+from model.projection import erp_pixels, interval_map, layerwise_nearest_map, project, stable_argsort_pixels
 
 H, W = 256, 512
 
@@ -127,3 +127,14 @@ def test_geometric_layers_span_the_same_ranges_and_separate_near_returns():
         layer_map = layerwise_nearest_map(points, 64, 128, config.ref_dists)
         sampled[name] = set(layer_map.index[layer_map.valid].tolist())
     assert sampled == {"uniform": {1}, "geometric": {0, 1}}
+
+
+@pytest.mark.parametrize("num_pixels", [1, 300, 1 << 16, (1 << 16) + 1, 512 * 1024, 1 << 33])
+def test_pixel_sort_is_numpys_stable_sort(num_pixels):
+    # Many repeats per id, so the order of equal ids (the range order) is what is tested too.
+    rng = np.random.default_rng(num_pixels % 1000)
+    pixel = rng.integers(0, num_pixels, size=20_000, dtype=np.int64)
+    pixel[:5] = num_pixels - 1                     # the largest id, whatever the draw
+    pixel[5:4000] = pixel[5:4000] % 97             # runs of equal ids
+    assert np.array_equal(stable_argsort_pixels(pixel), np.argsort(pixel, kind="stable"))
+    assert stable_argsort_pixels(pixel[:0]).size == 0
