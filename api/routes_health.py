@@ -31,7 +31,8 @@ def metrics(svc: Services = Depends(services)) -> PlainTextResponse:
     # A fresh registry per scrape: the figures live in Redis, shared by every API and worker
     # process, so this process holds no counters of its own that could disagree.
     registry = CollectorRegistry()
-    jobs = Gauge("vpr_jobs", "jobs by state", ["state"], registry=registry)
+    jobs = Gauge("vpr_jobs", "unfinished jobs by state now (queued, running); finished attempts by outcome "
+                 "since Redis started (succeeded, failed, canceled)", ["state"], registry=registry)
     stage_sum = Gauge("vpr_stage_seconds_sum", "seconds spent per stage, all jobs", ["stage"], registry=registry)
     stage_count = Gauge("vpr_stage_seconds_count", "stage runs", ["stage"], registry=registry)
     queue = Gauge("vpr_queue_length", "tasks waiting in the queue", registry=registry)

@@ -45,17 +45,38 @@ class Coordination:
         return self.redis.lock(self.key("lock", name), timeout=timeout, blocking_timeout=timeout)
 
     # -- counters for /metrics -------------------------------------------------------------
-    def record_state(self, job_id: str, state: str) -> None:
-        self.redis.hset(self.key("job-states"), job_id, state)
+    # Unfinished jobs are kept by id (a job moves between queued and running, and its entry is
+    # replaced); a job that finishes leaves that hash and adds one to its outcome's counter. So
+    # Redis holds one entry per unfinished job and one counter per outcome, not an entry for
+    # every job ever run: a service that runs for years would otherwise grow the hash forever.
+    FINAL_STATES = ("succeeded", "failed", "canceled")
+    # How long the guard that counts an outcome once is kept: longer than any job's retries.
+    OUTCOME_GUARD_SECONDS = 7 * 24 * 3600
+
+    def record_state(self, job_id: str, state: str, attempt: int = 0) -> None:
+        """The job's state as the API and workers see it change. The outcome of an attempt is
+        counted once, however often it is recorded (the worker and the job service both do)."""
+        if state not in self.FINAL_STATES:
+            self.redis.hset(self.key("job-states"), job_id, state)
+            return
+        pipe = self.redis.pipeline()
+        pipe.hdel(self.key("job-states"), job_id)
+        pipe.set(self.key("outcome", job_id, str(attempt)), state, nx=True, ex=self.OUTCOME_GUARD_SECONDS)
+        _, first = pipe.execute()
+        if first:
+            self.redis.hincrby(self.key("job-outcomes"), state, 1)
 
     def forget_job(self, job_id: str) -> None:
         self.redis.hdel(self.key("job-states"), job_id)
 
     def state_counts(self) -> dict[str, int]:
+        """Unfinished jobs by state now, and finished attempts by outcome since Redis started."""
         counts: dict[str, int] = {}
         for value in self.redis.hvals(self.key("job-states")):
             state = value.decode()
             counts[state] = counts.get(state, 0) + 1
+        for state, count in self.redis.hgetall(self.key("job-outcomes")).items():
+            counts[state.decode()] = int(count)
         return counts
 
     def add_stage_seconds(self, stage: str, seconds: float) -> None:

@@ -103,7 +103,7 @@ class Jobs:
             self.celery.send_task(RUN_JOB, args=[job.tenant, job.id, job.attempt])
             self.coordination.redis.set(self.coordination.key("dispatched", job.id, str(job.attempt)), "1",
                                         ex=self._dispatch_ttl())
-            self.coordination.record_state(job.id, job.state)
+            self.coordination.record_state(job.id, job.state, job.attempt)
         except Exception:  # noqa: BLE001 - kombu raises many types for a broker that is away
             pass
 
@@ -162,7 +162,7 @@ class Jobs:
         except NotFound:
             pass
         try:
-            self.coordination.record_state(job.id, job.state)
+            self.coordination.record_state(job.id, job.state, job.attempt)
         except Exception:  # noqa: BLE001 - metrics must not fail a state change
             pass
 

@@ -1,6 +1,7 @@
 """A small HTTP client over the real API for the integration tests."""
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -46,6 +47,13 @@ class Api:
                     return job
             time.sleep(0.25)
         raise TimeoutError(f"job {job_id} still {job['state']} ({job['stage']}) after {timeout} s")
+
+    def job_counts(self) -> dict[str, float]:
+        """`vpr_jobs{state}` of /metrics (unfinished jobs now; finished attempts by outcome)."""
+        response = self.http.get("/metrics")
+        assert response.status_code == 200, response.text
+        return {match[0]: float(match[1]) for match in re.findall(r'^vpr_jobs\{state="(\w+)"\} (\S+)$',
+                                                                   response.text, flags=re.M)}
 
     def artifact(self, job_id: str, name: str) -> bytes:
         response = self.http.get(f"/v1/jobs/{job_id}/artifacts/{name}")

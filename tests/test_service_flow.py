@@ -100,13 +100,18 @@ def test_retry_of_a_failed_job(acme, service, room_scan):
     original = keys.scan_original("acme", scan["id"])
     saved = store.get_bytes(original)
     store.delete(original)  # the stored scan goes missing: the job must fail, saying so
+    before = acme.job_counts()
     failed = acme.wait(acme.submit(scan["id"])["id"])
     assert failed["state"] == "failed" and failed["error"]["code"] == "scan_missing"
+    # The outcome is counted once, though the worker and the job service both record it.
+    assert acme.job_counts()["failed"] == before["failed"] + 1
     store.put_bytes(original, saved)
     retried = acme.http.post(f"/v1/jobs/{failed['id']}/retry")
     assert retried.status_code == 202 and retried.json()["attempt"] == 2
     done = acme.wait(failed["id"])
     assert done["state"] == "succeeded" and done["error"] is None
+    after = acme.job_counts()
+    assert after["failed"] == before["failed"] + 1 and after["succeeded"] == before["succeeded"] + 1
     assert acme.http.post(f"/v1/jobs/{failed['id']}/retry").status_code == 409  # succeeded: no retry
 
 

@@ -72,7 +72,7 @@ class JobRunner:
     def _save(self) -> None:
         self.svc.records.put_job(self.job)
         try:
-            self.svc.coordination.record_state(self.job.id, self.job.state)
+            self.svc.coordination.record_state(self.job.id, self.job.state, self.job.attempt)
         except Exception:  # noqa: BLE001 - metrics never fail a job
             pass
 
