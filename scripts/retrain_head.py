@@ -1,10 +1,10 @@
 """Retrain only the refinement head of a model file, its network frozen, and calibrate the threshold.
 
-    .venv/bin/python scripts/retrain_head.py model/weights/default.pt -o runs/cpu_v5.pt --name vpr-cpu-v5 \
-        --refine data/refine data/refine2 --val data/val --steps 36000 --hidden 64
+    .venv/bin/python scripts/retrain_head.py model/weights/default.pt -o runs/cpu_v6.pt --name vpr-cpu-v6 \
+        --refine data/refine data/refine2 data/refine3 --val data/val --steps 36000 --hidden 64
 
-For a head with new features on a network that took hours to train (vpr-cpu-v4 and v5 are
-vpr-cpu-v3's network with heads that read the mirror features). The network's metadata (its data, steps,
+For a head with new features or data on a network that took hours to train (vpr-cpu-v4, v5 and
+v6 are vpr-cpu-v3's network with heads that read the mirror features). The network's metadata (its data, steps,
 validation history) is kept; what the head was trained on is added under "head". Then
 `scripts/select_default_rule.py OUTPUT` picks the rule and threshold and installs it.
 """

@@ -1,11 +1,11 @@
-"""Install a trained model (default runs/cpu_v5.pt) as the default: the rule and threshold with the best validation F1 (measured here)."""
+"""Install a trained model (default runs/cpu_v6.pt) as the default: the rule and threshold with the best validation F1 (measured here)."""
 import glob, json, sys
 from pathlib import Path
 from model.checkpoint import load_bundle, save_bundle, DEFAULT_MODEL
 from model.clean import set_cpu_threads
 from model.training import calibrate_threshold, evaluate_bundle, prepare_sample
 set_cpu_threads()
-b = load_bundle(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/cpu_v5.pt"))
+b = load_bundle(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/cpu_v6.pt"))
 val = [prepare_sample(Path(p), b.pipeline, b.network.config.path_levels)
        for p in sorted(glob.glob("data/val/*.npy")) if "intensity" not in p]
 choices = {}
