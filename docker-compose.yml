@@ -81,7 +81,8 @@ services:
     # time per container: torch uses the container's cores (VPR_WORKER_THREADS=0).
     build: *vpr-build
     image: vpr-service:local
-    command: ["celery", "-A", "worker.celery_app", "worker", "--loglevel=INFO", "--concurrency=1", "-Q", "vpr"]
+    # -Q: the control queue (webhooks, sweeps) and the job queue (services/celery_config.py).
+    command: ["celery", "-A", "worker.celery_app", "worker", "--loglevel=INFO", "--concurrency=1", "-Q", "vpr.control,vpr"]
     environment: *vpr-env
     depends_on:
       redis:

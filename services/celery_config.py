@@ -17,6 +17,23 @@ RECOVER_JOBS = "vpr.recover_jobs"
 DELIVER_WEBHOOK = "vpr.deliver_webhook"
 
 
+def control_queue(queue: str) -> str:
+    """The queue of the service's own short tasks (webhooks, the inbox scan, the recovery sweep).
+
+    They must not wait behind a backlog of jobs: on one queue, a finished job's webhook was sent
+    only after every job queued before it had run (hours, in a bulk cleanup), and so were the
+    sweeps. Workers consume both queues, and Celery's Redis transport takes them in turn (the
+    queue that just gave a task goes last), so a control task runs after at most the job a
+    worker is busy with.
+    """
+    return f"{queue}.control"
+
+
+def worker_queues(queue: str) -> str:
+    """A worker's `-Q` argument: the control queue and the job queue."""
+    return f"{control_queue(queue)},{queue}"
+
+
 def make_celery(settings: Settings, name: str = "vpr") -> Celery:
     app = Celery(name, broker=settings.redis_url)
     transport = {"visibility_timeout": settings.visibility_timeout}
@@ -31,8 +48,9 @@ def make_celery(settings: Settings, name: str = "vpr") -> Celery:
         task_time_limit=settings.job_hard_time_limit,
         task_default_queue=settings.queue,
         task_routes={RUN_JOB: {"queue": settings.queue}, RUN_STATION: {"queue": settings.queue},
-                     SCAN_INBOXES: {"queue": settings.queue}, RECOVER_JOBS: {"queue": settings.queue},
-                     DELIVER_WEBHOOK: {"queue": settings.queue}},
+                     SCAN_INBOXES: {"queue": control_queue(settings.queue)},
+                     RECOVER_JOBS: {"queue": control_queue(settings.queue)},
+                     DELIVER_WEBHOOK: {"queue": control_queue(settings.queue)}},
         task_serializer="json", accept_content=["json"],
         broker_connection_retry_on_startup=True,
         # A worker replaces its process after each long job: memory a 10M-point scan took is

@@ -4,6 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from services.celery_config import worker_queues
+
 BIN = Path(sys.executable).parent
 
 
@@ -23,8 +25,8 @@ def s3_command(data_dir: Path, s3_port: int = 8333, base_port: int | None = None
 
 def worker_command(queue: str, name: str = "worker", concurrency: int = 1) -> list[str]:
     # Gossip and mingle only add start-up time and broadcast traffic; workers share nothing but
-    # the queue.
-    return [str(BIN / "celery"), "-A", "worker.celery_app", "worker", "-Q", queue,
+    # the queues (the job queue and its control queue: services.celery_config.control_queue).
+    return [str(BIN / "celery"), "-A", "worker.celery_app", "worker", "-Q", worker_queues(queue),
             f"--concurrency={concurrency}", "--loglevel=INFO", "-n", f"{name}@%h",
             "--without-gossip", "--without-mingle"]
 

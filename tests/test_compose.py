@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from services.celery_config import worker_queues
 from services.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +111,8 @@ def test_worker_scales(compose):
     cmd = command(worker)
     assert cmd[:3] == ["celery", "-A", "worker.celery_app"] and "worker" in cmd
     assert "--concurrency=1" in cmd
-    assert cmd[cmd.index("-Q") + 1] == environment(worker).get("VPR_QUEUE", Settings.model_fields["queue"].default)
+    queue = environment(worker).get("VPR_QUEUE", Settings.model_fields["queue"].default)
+    assert cmd[cmd.index("-Q") + 1] == worker_queues(queue)      # the control queue and the job queue
 
 
 def test_api_and_worker_wait_for_healthy_backends(compose):

@@ -2,6 +2,7 @@
 import json
 import threading
 import time
+from datetime import datetime, timezone
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
@@ -66,6 +67,26 @@ def test_webhook_is_signed_and_retried_after_a_failure(acme, service, room_scan,
     assert not verify(body + b" ", service.env["VPR_WEBHOOK_SECRET"], headers)
     outcome = wait_until(lambda: acme.job(job["id"])["webhook"])
     assert outcome["delivered"] and outcome["attempts"] == 2
+
+
+def test_a_finished_jobs_webhook_does_not_wait_behind_queued_jobs(acme, room_scan):
+    # One worker, five jobs queued at once: the first one's webhook goes to the control queue,
+    # which the worker takes in turn with the job queue, so it is sent before the other four
+    # jobs have run (on the job queue it would come after all of them).
+    receiver = Receiver()
+    try:
+        scan = acme.upload(room_scan)
+        first = acme.submit(scan["id"], webhook_url=receiver.url)
+        behind = [acme.submit(scan["id"]) for _ in range(4)]
+        wait_until(lambda: receiver.requests)
+        delivered_at = datetime.now(timezone.utc)
+        assert json.loads(receiver.requests[0][1])["id"] == first["id"]
+        done = [acme.wait(job["id"]) for job in behind]
+        assert all(job["state"] == "succeeded" for job in done)
+        finished_later = [job for job in done if datetime.fromisoformat(job["finished_at"]) > delivered_at]
+        assert len(finished_later) >= 2, [job["finished_at"] for job in done]
+    finally:
+        receiver.close()
 
 
 def test_webhook_url_must_be_http(acme, room_scan):

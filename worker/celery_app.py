@@ -1,5 +1,5 @@
 """The Celery app of the workers and of beat:
-`celery -A worker.celery_app worker -Q vpr --concurrency=1` and `celery -A worker.celery_app beat`."""
+`celery -A worker.celery_app worker -Q vpr.control,vpr --concurrency=1` and `celery -A worker.celery_app beat`."""
 from __future__ import annotations
 
 from celery.signals import worker_process_init
