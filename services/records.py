@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import secrets
 import time
+from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timezone
 from typing import Literal
 
@@ -122,20 +123,39 @@ class Records:
         return sorted(self.store.child_names(prefix), reverse=True)
 
 
+# Records read side by side for a listing (the S3 client's pool holds 16 connections per host,
+# shared with the rest of the process). Each record is one GET, so a filtered page that has to
+# read hundreds of them took a second per 500 records one at a time (bench/listing_bench.py).
+PAGE_READERS = 8
+# Ids read per round: the first round reads as many as the page holds (an unfiltered page needs
+# no more); a filter that keeps few records doubles the round, up to this.
+PAGE_MAX_ROUND = 512
+
+
 def page(ids: list[str], load, limit: int, cursor: str | None, keep=lambda record: True):
     """One page of records, newest first, after `cursor` (the last id of the previous page).
-    Returns (records, next_cursor or None)."""
+    Returns (records, next_cursor or None). Records are read PAGE_READERS at a time, in rounds;
+    the page keeps the ids' order whatever order the reads finish in."""
     if cursor:
         ids = [i for i in ids if i < cursor]
-    found = []
-    for record_id in ids:
+
+    def load_or_none(record_id: str):
         try:
-            record = load(record_id)
+            return load(record_id)
         except NotFound:  # deleted between the listing and the read
-            continue
-        if keep(record):
-            found.append(record)
-            if len(found) == limit:
-                break
+            return None
+
+    found = []
+    start, size = 0, max(1, limit)
+    with ThreadPoolExecutor(PAGE_READERS, thread_name_prefix="vpr-page") as readers:
+        while start < len(ids) and len(found) < limit:
+            chunk = ids[start:start + size]
+            start += len(chunk)
+            for record in readers.map(load_or_none, chunk):   # in the ids' order
+                if record is not None and keep(record):
+                    found.append(record)
+                    if len(found) == limit:
+                        break
+            size = min(size * 2, PAGE_MAX_ROUND)
     more = len(found) == limit and found and any(i < found[-1].id for i in ids)
     return found, (found[-1].id if more else None)
