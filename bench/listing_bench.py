@@ -2,7 +2,8 @@
 
     .venv/bin/python -m bench.listing_bench --jobs 1000
 
-Writes `--jobs` job records of one tenant (a tenth of them failed), then times, best of three:
+Writes `--jobs` job records of one tenant (a tenth of them failed), then times, best of three
+(after one unmeasured call):
 the first page of 50 (no filter), and a page filtered by state=failed, which reads records until
 it has 50 failed ones or none are left. Each record is one GET (the bucket is the truth; there is
 no index), so these are what a firm with years of jobs waits for.
@@ -11,21 +12,12 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
+from bench.head_cost import best_seconds
 from services.records import JobRecord, Records, page
 from services.storage import keys
 from tests.stack import Stack
-
-
-def timed(fn, repeats: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        started = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - started)
-    return best
 
 
 def main() -> None:
@@ -52,7 +44,7 @@ def main() -> None:
             assert len(listing()[0]) == 50 and len(listing("failed")[0]) == min(50, (args.jobs + 9) // 10)
             print(f"| jobs | first page of 50 | page of 50 failed (of {(args.jobs + 9) // 10}) |")
             print("|---|---|---|")
-            print(f"| {args.jobs} | {timed(listing):.2f} s | {timed(lambda: listing('failed')):.2f} s |")
+            print(f"| {args.jobs} | {best_seconds(listing, 3):.2f} s | {best_seconds(lambda: listing('failed'), 3):.2f} s |")
         finally:
             stack.close()
 

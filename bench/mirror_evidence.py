@@ -32,15 +32,11 @@ from bench.error_breakdown import seed_range
 from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
 from model.prepare import prepare
-from model.refinement import MirrorGeometry, mirror_columns
+from model.refinement import MirrorGeometry, mirror_columns, reflect_points
 from model.synth import generate_scan
 from model.unprojection import sorted_point_layers
 
 NEAR_M = 0.2
-
-
-def reflect(points: np.ndarray, plane_points: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    return points - (2.0 * np.einsum("ij,ij->i", points - plane_points, normals))[:, None] * normals
 
 
 def pulse_first_echoes(scan) -> np.ndarray:
@@ -62,7 +58,7 @@ def best_geometry_share(scan, ghosts: np.ndarray, tree: cKDTree) -> float:
     patch = points[surface_returns][neighbours]
     centred = patch - patch.mean(axis=1, keepdims=True)
     normals = np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))[1][:, :, 0]
-    image = reflect(points[ghosts], on_reflector, normals)
+    image = reflect_points(points[ghosts], on_reflector, normals)
     distance, _ = tree.query(image, k=1, distance_upper_bound=5.0)
     tolerance = 0.1 + 2.0 * np.radians(scan.scanner.step_deg) * np.linalg.norm(image, axis=1)
     return float(np.mean(distance < tolerance))
@@ -90,7 +86,7 @@ def main() -> None:
             label, echo = scan.labels[order], scan.echo[order]
             sorted_points = points[order]
             tree = cKDTree(sorted_points)
-            image = reflect(sorted_points, geometry.surface[layers.pixel], geometry.normals[layers.pixel])
+            image = reflect_points(sorted_points, geometry.surface[layers.pixel], geometry.normals[layers.pixel])
             groups = {"ghosts behind a surface": (label == 1) & (has_image > 0),
                       "real returns through glass": (label == 0) & (echo > 0) & (has_image > 0)}
             for group, mask in groups.items():

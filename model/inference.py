@@ -84,12 +84,8 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
                 sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
 
         starts = range(0, candidates.size, REFINE_CHUNK)
-        workers = min(refinement_workers(), len(starts))
-        if workers <= 1:
-            for start in starts:
-                score_chunk(start)
-        else:
-            with ThreadPoolExecutor(workers, thread_name_prefix="vpr-refine") as pool:
-                list(pool.map(score_chunk, starts))   # list(): re-raises a chunk's error here
+        workers = max(1, min(refinement_workers(), len(starts)))
+        with ThreadPoolExecutor(workers, thread_name_prefix="vpr-refine") as pool:
+            list(pool.map(score_chunk, starts))   # list(): re-raises a chunk's error here
         return scatter_to_input(layer_map, sorted_scores)
     raise ValueError(f"unknown unprojection rule {rule!r}")

@@ -78,6 +78,11 @@ class MirrorGeometry:
                    (prepared.layer_map.t_min > 0).any(axis=1), version)
 
 
+def reflect_points(points: np.ndarray, plane_points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Each point mirrored in the plane through its plane point with its unit normal (row-wise)."""
+    return points - (2.0 * np.einsum("ij,ij->i", points - plane_points, normals))[:, None] * normals
+
+
 def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGeometry) -> list[np.ndarray]:
     """MIRROR_COLUMNS[mirror.version] columns: is there a return where the point would really be,
     were it a reflection?
@@ -110,8 +115,7 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
         rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
         image = first + depth[:, None] * reflect(rays, normal)
     else:
-        point = mirror.points[layers.position[behind]].astype(np.float64)
-        image = point - (2.0 * np.einsum("ij,ij->i", point - first, normal))[:, None] * normal
+        image = reflect_points(mirror.points[layers.position[behind]].astype(np.float64), first, normal)
     image_range = np.linalg.norm(image, axis=1)
     safe = np.maximum(image_range, 1e-9)
     u, v = angles_to_pixels(np.arctan2(image[:, 1], image[:, 0]),

@@ -11,6 +11,7 @@ import uuid
 
 import redis
 
+from services.records import FINAL_STATES
 from services.settings import Settings
 
 
@@ -49,21 +50,17 @@ class Coordination:
     # replaced); a job that finishes leaves that hash and adds one to its outcome's counter. So
     # Redis holds one entry per unfinished job and one counter per outcome, not an entry for
     # every job ever run: a service that runs for years would otherwise grow the hash forever.
-    FINAL_STATES = ("succeeded", "failed", "canceled")
     # How long the guard that counts an outcome once is kept: longer than any job's retries.
     OUTCOME_GUARD_SECONDS = 7 * 24 * 3600
 
     def record_state(self, job_id: str, state: str, attempt: int = 0) -> None:
         """The job's state as the API and workers see it change. The outcome of an attempt is
         counted once, however often it is recorded (the worker and the job service both do)."""
-        if state not in self.FINAL_STATES:
+        if state not in FINAL_STATES:
             self.redis.hset(self.key("job-states"), job_id, state)
             return
-        pipe = self.redis.pipeline()
-        pipe.hdel(self.key("job-states"), job_id)
-        pipe.set(self.key("outcome", job_id, str(attempt)), state, nx=True, ex=self.OUTCOME_GUARD_SECONDS)
-        _, first = pipe.execute()
-        if first:
+        self.redis.hdel(self.key("job-states"), job_id)
+        if self.once("outcome", job_id, str(attempt), ttl=self.OUTCOME_GUARD_SECONDS):
             self.redis.hincrby(self.key("job-outcomes"), state, 1)
 
     def forget_job(self, job_id: str) -> None:

@@ -42,7 +42,7 @@ def test_finished_jobs_leave_the_state_hash_and_count_once_per_attempt(coordinat
 
     coordination.forget_job("busy")        # a deleted job
     assert coordination.state_counts() == {"succeeded": 51, "failed": 1, "canceled": 1}
-    guard_ttl = coordination.redis.ttl(coordination.key("outcome", "job-0", "1"))
+    guard_ttl = coordination.redis.ttl(coordination.key("once", "outcome", "job-0", "1"))
     assert 0 < guard_ttl <= Coordination.OUTCOME_GUARD_SECONDS   # the once-guards expire
 
 
