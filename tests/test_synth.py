@@ -330,7 +330,24 @@ def test_cli_writes_scans_and_rejects_unknown_kinds(tmp_path, capsys):
 
 
 def test_scene_kinds_are_the_documented_ones():
-    assert set(SCENE_KINDS) == {"street", "office", "plaza", "plant_room", "symmetric", "no_reflector"}
+    assert set(SCENE_KINDS) == {"street", "office", "plaza", "plant_room", "symmetric", "no_reflector",
+                                "random_reflectors"}
+
+
+def test_random_reflectors_stand_free_in_a_stripped_layout():
+    # The layout's own glass and mirrors are gone (they have hundreds of reflector triangles);
+    # what reflects are the 1-4 inserted rectangles (two triangles each), and they give ghosts.
+    from model.synth import build_scene
+
+    with_ghosts = 0
+    for seed in range(6):
+        scene = build_scene("random_reflectors", seed)
+        reflector = np.array([scene.materials[i].is_reflector for i in scene.material_index])
+        assert 2 <= reflector.sum() <= 8, (seed, int(reflector.sum()))
+        scan = generate_scan("random_reflectors", seed, ScannerParams(step_deg=1.0), randomize_scanner=False)
+        assert scan.virtual_share <= 0.45
+        with_ghosts += scan.virtual_share >= 0.01
+    assert with_ghosts >= 4
 
 
 def test_cli_base_scene(tmp_path):
@@ -357,7 +374,26 @@ def test_a_real_scan_file_is_a_base_scene(tmp_path):
     assert base.from_points and base.origin == (0.0, 0.0, 0.0)
     assert len(base.triangles) == 2 * 155_201
     scans = [generate_scan_from_base(base, seed, ScannerParams(step_deg=0.5), randomize_scanner=False)
-             for seed in range(3)]
-    assert sum(scan.virtual_count for scan in scans) > 0
+             for seed in range(6)]
+    # The scan covers a narrow field of view: reflectors are cast towards what it holds and half
+    # of them aimed at it, so most scans get ghosts (reflectors cast at random azimuths missed it:
+    # 0 of these 6 seeds had any).
+    with_ghosts = sum(scan.virtual_count >= 0.01 * len(scan) for scan in scans)
+    assert with_ghosts >= 4
     with pytest.raises(ScanInputError, match="corrupt_crc.e57"):
         load_base(real / "corrupt_crc.e57")
+
+
+def test_an_aimed_reflector_mirrors_the_scanner_ray_onto_its_target():
+    from model.synth.reflector_placement import aimed_normal as _aimed_normal
+
+    center, target = np.array([6.0, 2.0, 0.5]), np.array([3.0, 7.0, 1.0])
+    normal = _aimed_normal(center, target)
+    ray = center / np.linalg.norm(center)
+    reflected = ray - 2.0 * (ray @ normal) * normal
+    towards = (target - center) / np.linalg.norm(target - center)
+    assert np.allclose(reflected, towards)
+    assert normal @ -ray > 0.0   # it faces the scanner
+    assert _aimed_normal(center, 2.0 * center) is None             # straight behind: grazing
+    assert _aimed_normal(center, center + [0.0, 0.0, 0.5]) is None  # too near
+    assert _aimed_normal(center, np.array([6.0, 2.0, -20.0])) is None  # a floor-like plane, not a window

@@ -6,7 +6,7 @@ NPY, as a point cloud): a triangle mesh is used as is; a point cloud is turned i
 splats (two triangles per point, sized from the local point spacing, oriented by the file's
 normals or else facing the scanner). `from_base(base, rng)` then inserts 1-4 random rectangles of
 glass, tinted glass, mirror or polished metal (or a horizontal water sheet) where the scanner sees
-them, and returns the `Scene`.
+them (`reflector_placement`), and returns the `Scene`.
 """
 from __future__ import annotations
 
@@ -19,8 +19,7 @@ from scipy.spatial import cKDTree
 
 from model.errors import ScanInputError
 from model.synth.materials import Material
-from model.synth.primitives import rectangle
-from model.synth.raytrace import cast
+from model.synth.reflector_placement import insert_reflectors
 from model.synth.scene import Scene, SceneBuilder
 
 SCANNER_HEIGHT = 1.6          # metres above the guessed ground when the origin is chosen for the user
@@ -143,54 +142,7 @@ def from_base(base: BaseGeometry | str | Path, rng: np.random.Generator,
         base = load_base(base)
     builder = SceneBuilder("from_base", palette) if palette else SceneBuilder("from_base")
     builder.add((base.vertices, base.triangles), "base")
-    line_of_sight = builder.build().raycaster()
-    for _ in range(int(rng.integers(reflectors[0], reflectors[1] + 1))):
-        for _attempt in range(10):
-            placed = _random_reflector(line_of_sight, rng)
-            if placed is not None:
-                for mesh, material in placed:
-                    builder.add(mesh, material)
-                break
-    return builder.build()
-
-
-def _random_reflector(line_of_sight, rng: np.random.Generator):
-    """One reflector placed between the scanner and what it sees in a random direction, or None."""
-    horizontal = rng.random() < 0.15
-    azimuth = rng.uniform(0.0, 2.0 * np.pi)
-    elevation = np.radians(rng.uniform(-35.0, -8.0) if horizontal else rng.uniform(-10.0, 20.0))
-    direction = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                          np.sin(elevation)])
-    t, _, _ = cast(line_of_sight, np.zeros((1, 3)), direction[None])
-    seen = float(t[0])
-    if horizontal:
-        if not np.isfinite(seen) or seen > 40.0:
-            return None
-        center = seen * direction + [0.0, 0.0, 0.02]   # a water sheet just above what is seen below
-        size = rng.uniform(2.0, 12.0, 2)
-        yaw = rng.uniform(0.0, np.pi)
-        u = np.array([np.cos(yaw), np.sin(yaw), 0.0]) * size[0]
-        v = np.array([-np.sin(yaw), np.cos(yaw), 0.0]) * size[1]
-        return [(rectangle(center - u / 2 - v / 2, u, v), "water")]
-    reach = min(seen, 40.0) if np.isfinite(seen) else 40.0
-    distance = rng.uniform(0.35, 0.85) * reach
-    if distance < 2.0:
-        return None
-    center = distance * direction
-    # Facing the scanner, then turned by a random yaw and tilt ("randomly sampled orientations").
-    yaw = azimuth + np.pi + np.radians(rng.uniform(-60.0, 60.0))
-    tilt = np.radians(rng.uniform(-15.0, 15.0))
-    normal = np.array([np.cos(tilt) * np.cos(yaw), np.cos(tilt) * np.sin(yaw), np.sin(tilt)])
-    across = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-    up = np.cross(normal, across)
-    width, height = rng.uniform(1.5, 8.0), rng.uniform(1.2, 5.0)
-    u, v = across * width, up * height
-    material = str(rng.choice(["glass", "tinted_glass", "mirror", "polished_metal"], p=[0.4, 0.2, 0.3, 0.1]))
-    meshes = [(rectangle(center - u / 2 - v / 2, u, v), material)]
-    if material == "mirror":   # a mirror's back is its painted backing, 1 cm behind the silvered face
-        back = center - 0.01 * normal
-        meshes.append((rectangle(back - u / 2 - v / 2, u, v), "paint"))
-    return meshes
+    return insert_reflectors(builder.build(), rng, palette, reflectors)
 
 
 def _default_origin(coordinates: np.ndarray) -> np.ndarray:

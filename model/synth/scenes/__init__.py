@@ -11,6 +11,7 @@ from model.synth.scenes.no_reflector import build_no_reflector
 from model.synth.scenes.office import build_office
 from model.synth.scenes.plant_room import build_plant_room
 from model.synth.scenes.plaza import build_plaza
+from model.synth.scenes.random_reflectors import build_random_reflectors
 from model.synth.scenes.street import build_street
 from model.synth.scenes.symmetric import build_symmetric
 
@@ -23,6 +24,7 @@ SCENE_BUILDERS: dict[str, SceneFunction] = {
     "plant_room": build_plant_room,
     "symmetric": build_symmetric,
     "no_reflector": build_no_reflector,
+    "random_reflectors": build_random_reflectors,
 }
 
 __all__ = ["SCENE_BUILDERS", "SceneFunction"]
