@@ -1,6 +1,9 @@
 """Where the shipped model's errors are: real points removed and ghosts kept, by echo number.
 
     .venv/bin/python -m bench.error_breakdown --seeds 1000-1003 [--kinds office,street]
+    .venv/bin/python -m bench.error_breakdown --kinds random_reflectors --seeds 1000-1007 --check data/rr_test
+    .venv/bin/python -m bench.error_breakdown --base ../shared/fixtures/real/pumpAVisualReferenceImage.e57 \
+        --seeds 2000-2011 --check data/base_pump     # `vpr synth --base` scans of a real scan
 
 Regenerates the held-out test scans (`vpr synth` is deterministic, so they are the files of
 data/test, checked point for point) to get what the files do not store: each return's echo
@@ -19,7 +22,7 @@ import numpy as np
 
 from model.checkpoint import load_bundle
 from model.clean import clean_points, set_cpu_threads
-from model.synth import generate_scan
+from model.synth import BASE_KIND, generate_scan, generate_scan_from_base, load_base
 from model.synth.writer import scan_stem
 
 REFLECTOR_KINDS = "street,office,plaza,plant_room"
@@ -37,14 +40,18 @@ def main() -> None:
     parser.add_argument("--check", type=Path, default=Path("data/test"),
                         help="directory whose files the regenerated scans must equal (skipped if absent)")
     parser.add_argument("--model", type=Path)
+    parser.add_argument("--base", type=Path, help="scans of this base scene (as `vpr synth --base`) instead of --kinds")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model).eval()
+    if args.base:
+        base = load_base(args.base)
+        args.kinds = BASE_KIND
     # (kind, class, first-or-later) -> [points, errors]
     table: dict[tuple, list[int]] = defaultdict(lambda: [0, 0])
     for kind in args.kinds.split(","):
         for seed in args.seeds:
-            scan = generate_scan(kind, seed)
+            scan = generate_scan_from_base(base, seed) if args.base else generate_scan(kind, seed)
             stored = args.check / f"{scan_stem(kind, seed)}.npy"
             if stored.exists() and not np.array_equal(np.load(stored)[:, :3], scan.points):
                 raise SystemExit(f"{stored} is not the scan the generator gives for {kind} seed {seed}")

@@ -1,6 +1,7 @@
 """The whole method on one scan: 3D -> Layer-Wise Nearest Point Map -> network -> labels -> 3D."""
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -154,6 +155,24 @@ def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None =
 
 def set_cpu_threads(threads: int | None = None) -> None:
     """Torch uses the cores this process owns (sched_getaffinity), not every core of the host."""
-    import os
-
     torch.set_num_threads(threads or len(os.sched_getaffinity(0)))
+    limit_malloc_arenas()
+
+
+MALLOC_ARENAS = int(os.environ.get("VPR_MALLOC_ARENAS", "2"))
+_M_ARENA_MAX = -8   # glibc's mallopt parameter
+
+
+def limit_malloc_arenas(arenas: int = MALLOC_ARENAS) -> None:
+    """At most `arenas` glibc malloc arenas. By default glibc gives each thread that allocates its
+    own arena (up to 8 per core) and keeps their freed memory: the refinement head's chunks on two
+    threads raised a 10M-point clean's peak from about 1.85 GB to 2.05 GB, two arenas keep about
+    half of that (docs/PERFORMANCE.md). No effect off glibc, or with 0."""
+    if arenas <= 0:
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").mallopt(_M_ARENA_MAX, arenas)
+    except (OSError, AttributeError):
+        pass
