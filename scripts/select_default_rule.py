@@ -1,13 +1,20 @@
-"""Install a trained model (default runs/cpu_v6.pt) as the default: the rule and threshold with the best validation F1 (measured here)."""
-import glob, json, sys
+"""Install a trained model (default runs/cpu_v6.pt) as the default: the rule and threshold with the best validation F1 (measured here).
+
+    .venv/bin/python scripts/select_default_rule.py runs/cpu_v8.pt --val data/val data/rr_val
+"""
+import argparse, json
 from pathlib import Path
+from cli.inputs import labelled_files
 from model.checkpoint import load_bundle, save_bundle, DEFAULT_MODEL
 from model.clean import set_cpu_threads
 from model.training import calibrate_threshold, evaluate_bundle, prepare_sample
+parser = argparse.ArgumentParser()
+parser.add_argument("model", type=Path, nargs="?", default=Path("runs/cpu_v6.pt"))
+parser.add_argument("--val", type=Path, nargs="+", default=[Path("data/val")], help="validation scans or directories")
+args = parser.parse_args()
 set_cpu_threads()
-b = load_bundle(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/cpu_v6.pt"))
-val = [prepare_sample(Path(p), b.pipeline, b.network.config.path_levels)
-       for p in sorted(glob.glob("data/val/*.npy")) if "intensity" not in p]
+b = load_bundle(args.model)
+val = [prepare_sample(path, b.pipeline, b.network.config.path_levels) for path in labelled_files(args.val)]
 choices = {}
 for rule in ("nearest_sampled", "eq5", "refined"):
     b.pipeline = b.pipeline.model_copy(update={"unprojection": rule})
