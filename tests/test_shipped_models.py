@@ -1,0 +1,23 @@
+"""The model files in model/weights load and do their job on a scan they never saw."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model.checkpoint import load_bundle
+from model.clean import clean_points
+from model.evaluation import point_metrics
+from model.synth import ScannerParams, generate_scan
+
+WEIGHTS = Path(__file__).resolve().parent.parent / "model" / "weights"
+
+
+@pytest.mark.parametrize("name", ["default.pt", "candidate-v8.pt"])
+def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else(name):
+    bundle = load_bundle(WEIGHTS / name)
+    assert bundle.pipeline.unprojection == "refined" and 0.3 <= bundle.pipeline.threshold <= 0.9
+    scan = generate_scan("office", 7000, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    result = clean_points(scan.points, bundle)
+    metrics = point_metrics(scan.labels.astype(bool), result.labels.astype(bool))
+    assert metrics["recall"] >= 0.6 and metrics["precision"] >= 0.6
+    assert np.mean(result.labels[scan.labels == 0]) <= 0.03
