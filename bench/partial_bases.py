@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 
+from bench.error_breakdown import seed_range
 from model.synth import generate_scan
 
 NEAR_GROUND_M = 3.0   # the ground around the scanner is kept whole: every set-up sees its own feet
@@ -32,11 +33,11 @@ def sector_cloud(seed: int) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-o", "--out", type=Path, required=True)
-    parser.add_argument("--seeds", default="600-605", help="no_reflector seeds, FIRST-LAST")
+    parser.add_argument("--seeds", type=seed_range, default=seed_range("600-605"),
+                        help="no_reflector seeds, FIRST-LAST")
     args = parser.parse_args()
-    first, _, last = args.seeds.partition("-")
     args.out.mkdir(parents=True, exist_ok=True)
-    for seed in range(int(first), int(last or first) + 1):
+    for seed in args.seeds:
         points = sector_cloud(seed)
         path = args.out / f"partial_{seed:06d}.ply"
         o3d.io.write_point_cloud(str(path), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)))

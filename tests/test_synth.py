@@ -376,8 +376,8 @@ def test_a_real_scan_file_is_a_base_scene(tmp_path):
     scans = [generate_scan_from_base(base, seed, ScannerParams(step_deg=0.5), randomize_scanner=False)
              for seed in range(6)]
     # The scan covers a narrow field of view: reflectors are cast towards what it holds and half
-    # of them aimed at it, so most scans get ghosts (reflectors cast at random azimuths missed it:
-    # 0 of these 6 seeds had any).
+    # of them aimed at it, so most scans get ghosts (reflectors cast at random azimuths mostly
+    # missed it: at 0.3 degrees 5 of 6 seeds had none).
     with_ghosts = sum(scan.virtual_count >= 0.01 * len(scan) for scan in scans)
     assert with_ghosts >= 4
     with pytest.raises(ScanInputError, match="corrupt_crc.e57"):
@@ -385,15 +385,15 @@ def test_a_real_scan_file_is_a_base_scene(tmp_path):
 
 
 def test_an_aimed_reflector_mirrors_the_scanner_ray_onto_its_target():
-    from model.synth.reflector_placement import aimed_normal as _aimed_normal
+    from model.synth.reflector_placement import aimed_normal
 
     center, target = np.array([6.0, 2.0, 0.5]), np.array([3.0, 7.0, 1.0])
-    normal = _aimed_normal(center, target)
+    normal = aimed_normal(center, target)
     ray = center / np.linalg.norm(center)
     reflected = ray - 2.0 * (ray @ normal) * normal
     towards = (target - center) / np.linalg.norm(target - center)
     assert np.allclose(reflected, towards)
     assert normal @ -ray > 0.0   # it faces the scanner
-    assert _aimed_normal(center, 2.0 * center) is None             # straight behind: grazing
-    assert _aimed_normal(center, center + [0.0, 0.0, 0.5]) is None  # too near
-    assert _aimed_normal(center, np.array([6.0, 2.0, -20.0])) is None  # a floor-like plane, not a window
+    assert aimed_normal(center, 2.0 * center) is None             # straight behind: grazing
+    assert aimed_normal(center, center + [0.0, 0.0, 0.5]) is None  # too near
+    assert aimed_normal(center, np.array([6.0, 2.0, -20.0])) is None  # a floor-like plane, not a window

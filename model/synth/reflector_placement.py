@@ -15,13 +15,15 @@ import numpy as np
 from model.synth.materials import Material
 from model.synth.primitives import rectangle
 from model.synth.raytrace import cast
+from model.synth.scanner import ScannerParams, pulse_directions
 from model.synth.scene import Scene, SceneBuilder, combine
 
 ATTEMPTS = 10                 # placements tried per reflector before it is left out
 AIMED_SHARE = 0.5             # reflectors turned to mirror the scanner's view onto a landmark
 MAX_INCIDENCE_DEG = 75.0      # aimed reflectors: no more grazing than this
 MAX_AIMED_TILT_DEG = 30.0     # aimed reflectors stand within this of vertical (windows, mirrors)
-LANDMARK_STEP_DEG = 2.0       # the coarse scan that finds what the scanner sees
+# The coarse scan that finds what the scanner sees: a ray every 2 degrees, elevation -60..+78.
+LANDMARK_SCAN = ScannerParams(step_deg=2.0, elevation_min_deg=-60.0, elevation_max_deg=78.0)
 MATERIALS = ("glass", "tinted_glass", "mirror", "polished_metal")
 MATERIAL_SHARES = (0.4, 0.2, 0.3, 0.1)
 
@@ -47,12 +49,8 @@ def insert_reflectors(scene: Scene, rng: np.random.Generator, palette: dict[str,
 
 
 def landmarks(line_of_sight) -> np.ndarray:
-    """(M, 3) what a coarse full-sphere scan from the origin hits: where the scene has something to see."""
-    azimuth = np.radians(np.arange(0.0, 360.0, LANDMARK_STEP_DEG))
-    elevation = np.radians(np.arange(-60.0, 80.0, LANDMARK_STEP_DEG))
-    elevation, azimuth = np.meshgrid(elevation, azimuth, indexing="ij")
-    directions = np.stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                           np.sin(elevation)], axis=-1).reshape(-1, 3)
+    """(M, 3) what a coarse scan from the origin hits: where the scene has something to see."""
+    directions = pulse_directions(LANDMARK_SCAN)
     t, _, _ = cast(line_of_sight, np.zeros_like(directions), directions)
     hit = np.isfinite(t)
     return directions[hit] * t[hit, None]
