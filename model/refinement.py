@@ -31,13 +31,20 @@ GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
 # taken along its pixel's first-surface ray, which at 1.4 degree pixels puts it up to decimetres off
 # at 20 m. 2: the point itself is reflected in the first surface's plane (exact for a planar
 # reflector); the free space is also read at the image's own pixel, not only the 3 x 3 best, and a
-# pixel without a return (sky) counts as free.
-MIRROR_COLUMNS = {1: 4, 2: 5}
+# pixel without a return (sky) counts as free. 3: version 2's, plus for first returns (a mirror's
+# ghosts: a mirror gives no return) an enclosure column and the image columns in the plane of a
+# nearer surface around the pixel (wall_planes).
+MIRROR_COLUMNS = {1: 4, 2: 5, 3: 11}
 MIRROR_VERSION = 2            # what heads are trained with now
 MIRROR_FEATURES = MIRROR_COLUMNS[MIRROR_VERSION]
 # A return less than this behind its pixel's first one is taken as the same surface (as the ray
 # paths' min_span): it has no mirror image to look for.
 MIRROR_MIN_DEPTH = 0.5
+# wall_planes: how far out (pixels) and in which directions (opposite ones paired) a nearer
+# surface is looked for, and in how many axes a pixel must have one on both sides to be a hole.
+WALL_SEARCH_PIXELS = (2, 4, 8, 16, 32)
+WALL_DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1))
+WALL_MIN_AXES = 2
 
 
 def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
@@ -99,32 +106,111 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     beyond q, the most over the 3 x 3 pixels. Version 2 adds the free space at q's own pixel, and
     counts a pixel without a return, in a row the scanner covered, as seen through to any range.
     """
-    num_layers, h, w = layer_map.ranges.shape
-    hw = h * w
-    flat_rng, flat_valid, flat_t_min = layer_map.ranges.ravel(), layer_map.valid.ravel(), layer_map.t_min.reshape(-1)
+    flat_t_min = layer_map.t_min.reshape(-1)
     depth = layers.range - flat_t_min[layers.pixel]
+    columns = [np.zeros(depth.size, dtype=np.float32) for _ in range(MIRROR_COLUMNS[mirror.version])]
     # Only points behind their first surface have an image; most candidates are first returns,
     # and skipping them is most of this function's cost saved. The others' columns stay 0.
     behind = np.flatnonzero(depth > MIRROR_MIN_DEPTH)
-    columns = [np.zeros(depth.size, dtype=np.float32) for _ in range(MIRROR_COLUMNS[mirror.version])]
-    if behind.size == 0:
-        return columns
-    pix, depth = layers.pixel[behind], depth[behind]
-    first, normal = mirror.surface[pix], mirror.normals[pix]
-    if mirror.version == 1:
-        rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
-        image = first + depth[:, None] * reflect(rays, normal)
-    else:
-        image = reflect_points(mirror.points[layers.position[behind]].astype(np.float64), first, normal)
+    if behind.size:
+        pix = layers.pixel[behind]
+        first, normal = mirror.surface[pix], mirror.normals[pix]
+        if mirror.version == 1:
+            rays = first / np.maximum(np.linalg.norm(first, axis=1, keepdims=True), 1e-9)
+            image = first + depth[behind, None] * reflect(rays, normal)
+        else:
+            image = reflect_points(mirror.points[layers.position[behind]].astype(np.float64), first, normal)
+        values = _image_values(layer_map, mirror, image)
+        for column, value in zip(columns, values):   # the first 4 (version 1) or 5 columns
+            column[behind] = value
+    if mirror.version >= 3:
+        _wall_mirror_columns(layer_map, layers, mirror, depth, columns[MIRROR_COLUMNS[2]:])
+    return columns
+
+
+def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> list[np.ndarray]:
+    """The image columns of mirror_columns for images q: has an image, the nearest return's gap
+    at 1 m and 0.25 m, the free space over 3 x 3 pixels and (version 2 on) at q's own pixel."""
+    nearest_gap, free_space, own_free = _image_lookup(layer_map, mirror, image)
+    values = [np.ones(len(image), dtype=np.float32), _clip_gap(nearest_gap, 1.0), _clip_gap(nearest_gap, 0.25),
+              _clip_gap(free_space, 2.0)]
+    if mirror.version >= 2:
+        values.append(_clip_gap(own_free, 2.0))
+    return values
+
+
+def wall_planes(layer_map: LayerMap, mirror: MirrorGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, a surface around it that a mirror set into it would lie in.
+
+    A mirror gives no return of its own, so a ghost in it is its pixel's first return, with no
+    surface in front to reflect it in (mirror_columns' first versions skip it). Mirrors in walls
+    and cabinets sit in a surface the ghost lies behind: walking out from the pixel in eight
+    directions (2 to 32 pixels), the first pixel whose first surface's plane has this pixel's
+    first return more than MIRROR_MIN_DEPTH on its far side (from the scanner). A plane, not a
+    range: a wall seen at a slant is nearer on one side, but its points lie in each other's
+    plane. Returns the pixel whose surface gives the plane (the nearest such, -1 where none) and
+    in how many of the four axes the pixel has one on both sides (a hole in a surface has 2 or
+    more: a mirror, a window, a doorway; past the edge of a building, 1)."""
+    _, h, w = layer_map.ranges.shape
+    t_min = layer_map.t_min.reshape(-1)
+    here = np.flatnonzero(t_min > 0)
+    v, u = here // w, here % w
+    own = mirror.surface[here]
+    found = np.zeros((len(WALL_DIRECTIONS), here.size), dtype=bool)
+    plane_pixel = np.full(h * w, -1, dtype=np.int64)
+    chosen = np.full(here.size, -1, dtype=np.int64)
+    for distance in WALL_SEARCH_PIXELS:
+        for d, (du, dv) in enumerate(WALL_DIRECTIONS):
+            nv = v + dv * distance
+            q = np.clip(nv, 0, h - 1) * w + (u + du * distance) % w
+            point, normal = mirror.surface[q], mirror.normals[q]
+            # Oriented towards the scanner (at the origin), so that behind is negative.
+            facing = np.where(np.einsum("ij,ij->i", point, normal) > 0, -1.0, 1.0)
+            behind = -facing * np.einsum("ij,ij->i", own - point, normal)
+            plane = (nv >= 0) & (nv < h) & (t_min[q] > 0) & (behind > MIRROR_MIN_DEPTH) & ~found[d]
+            found[d] |= plane
+            take = plane & (chosen < 0)
+            chosen[take] = q[take]
+    plane_pixel[here] = chosen
+    enclosed = np.zeros(h * w, dtype=np.int64)
+    enclosed[here] = sum((found[2 * axis] & found[2 * axis + 1]).astype(np.int64) for axis in range(4))
+    return plane_pixel, enclosed
+
+
+def _wall_mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGeometry,
+                         depth: np.ndarray, out: list[np.ndarray]) -> None:
+    """Version 3's columns for first returns (filled into `out`): the pixel's enclosure (axes of
+    wall_planes / 4), and, where it is a hole in a surface (2 axes or more), the image columns of
+    the point reflected in that surface's plane."""
+    plane_pixel, enclosed = wall_planes(layer_map, mirror)
+    first_return = depth <= MIRROR_MIN_DEPTH
+    pix = layers.pixel
+    out[0][first_return] = enclosed[pix[first_return]] / np.float32(4.0)
+    hole = np.flatnonzero(first_return & (enclosed[pix] >= WALL_MIN_AXES))
+    if hole.size == 0:
+        return
+    plane = plane_pixel[pix[hole]]
+    image = reflect_points(mirror.points[layers.position[hole]].astype(np.float64), mirror.surface[plane],
+                           mirror.normals[plane])
+    for column, value in zip(out[1:], _image_values(layer_map, mirror, image)):
+        column[hole] = value
+
+def _image_lookup(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> tuple[np.ndarray, ...]:
+    """For each mirror image q (K, 3): the gap from q's range to the nearest return at q's pixel
+    and its eight neighbours (in the layers bracketing q's range), the most free space beyond q
+    over those pixels, and the free space at q's own pixel (see mirror_columns)."""
+    num_layers, h, w = layer_map.ranges.shape
+    hw = h * w
+    flat_rng, flat_valid, flat_t_min = layer_map.ranges.ravel(), layer_map.valid.ravel(), layer_map.t_min.reshape(-1)
     image_range = np.linalg.norm(image, axis=1)
     safe = np.maximum(image_range, 1e-9)
     u, v = angles_to_pixels(np.arctan2(image[:, 1], image[:, 0]),
                             np.arcsin(np.clip(image[:, 2] / safe, -1.0, 1.0)), h, w)
     above = np.searchsorted(layer_map.ref_dists, image_range)
     image_range = image_range.astype(np.float32)   # the lookups below compare with float32 maps
-    nearest_gap = np.full(pix.size, np.inf, dtype=np.float32)
-    free_space = np.full(pix.size, -np.inf, dtype=np.float32)
-    own_free = None
+    nearest_gap = np.full(len(image), np.inf, dtype=np.float32)
+    free_space = np.full(len(image), -np.inf, dtype=np.float32)
+    own_free = free_space
     for dv in (-1, 0, 1):
         nv = v + dv
         inside = (nv >= 0) & (nv < h)
@@ -144,13 +230,7 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
             free_space = np.maximum(free_space, free)
             if du == dv == 0:
                 own_free = free
-    values = [np.ones(behind.size), _clip_gap(nearest_gap, 1.0), _clip_gap(nearest_gap, 0.25),
-              _clip_gap(free_space, 2.0)]
-    if mirror.version >= 2:
-        values.append(_clip_gap(own_free, 2.0))
-    for column, value in zip(columns, values):
-        column[behind] = value
-    return columns
+    return nearest_gap, free_space, own_free
 
 
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,

@@ -56,6 +56,7 @@ class TrainConfig(BaseModel):
     # (docs/RESULTS.md, "The refinement head's size") at a cost per candidate point.
     refine_hidden: int = 48
     refine_activation: Literal["gelu", "relu"] = "gelu"
+    refine_mirror: int = MIRROR_VERSION   # the version of the mirror columns the head reads
 
 
 @dataclass
@@ -316,7 +317,8 @@ def checkpoint_seconds(state: dict | Path) -> float:
 def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: PipelineConfig,
                     points_per_scan: int, rng: np.random.Generator,
                     loader: SampleLoader | None = None,
-                    progress: Progress | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                    progress: Progress | None = None,
+                    mirror: int = MIRROR_VERSION) -> tuple[torch.Tensor, torch.Tensor]:
     """Point features, labels and weights from the frozen network, `points_per_scan` points a scan
     at most: up to half of them virtual and the rest real, each class drawn uniformly and weighted
     by (its points in the scan) / (points drawn), so the weighted sample has the scan's true class
@@ -343,7 +345,7 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         chosen = np.concatenate([take_virtual, take_real])
         # A point's features depend on the map and on it alone: only the drawn points are computed.
         feats.append(point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats,
-                                    mirror=MirrorGeometry.of(sample.prepared)))
+                                    mirror=MirrorGeometry.of(sample.prepared, mirror)))
         weight = np.concatenate([np.full(take_virtual.size, virtual.size / max(take_virtual.size, 1)),
                                  np.full(take_real.size, real.size / max(take_real.size, 1))])
         labels.append(np.stack([point_labels[chosen], weight], axis=1))
@@ -360,18 +362,20 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
                      config: TrainConfig, log: Callable[[str], None] = print, loader: SampleLoader | None = None,
                      progress: Progress | None = None, record: Callable[[dict], None] | None = None) -> RefinementHead:
     rng = np.random.default_rng(config.seed + 1)
-    feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress)
+    feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress,
+                                    config.refine_mirror)
     return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
-                    record=record, activation=config.refine_activation)
+                    record=record, activation=config.refine_activation, mirror=config.refine_mirror)
 
 
 def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int, rng: np.random.Generator,
              lr: float = REFINE_LR, log: Callable[[str], None] = print, progress: Progress | None = None,
-             record: Callable[[dict], None] | None = None, activation: str = "gelu") -> RefinementHead:
+             record: Callable[[dict], None] | None = None, activation: str = "gelu",
+             mirror: int = MIRROR_VERSION) -> RefinementHead:
     """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`."""
     if progress is not None:
         progress.start("refine", steps)
-    head = RefinementHead(feats.shape[1], hidden=hidden, mirror=MIRROR_VERSION, activation=activation)
+    head = RefinementHead(feats.shape[1], hidden=hidden, mirror=mirror, activation=activation)
     optimizer = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-4)
     # Cosine decay to a twentieth: long head runs (18,000 steps and more) kept improving with it.
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, max(steps, 1), eta_min=lr * 0.05)

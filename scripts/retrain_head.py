@@ -17,6 +17,7 @@ from pathlib import Path
 from cli.inputs import labelled_files
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
+from model.refinement import MIRROR_COLUMNS, MIRROR_VERSION
 from model.training import SampleLoader, TrainConfig, calibrate_and_validate, train_refinement
 
 
@@ -30,13 +31,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--hidden", type=int, default=48, help="the head's width")
     parser.add_argument("--activation", default="gelu", choices=["gelu", "relu"])
+    parser.add_argument("--mirror-version", type=int, default=MIRROR_VERSION, choices=sorted(MIRROR_COLUMNS),
+                        help="the version of the mirror columns the head reads (model/refinement.py)")
     args = parser.parse_args()
     set_cpu_threads()
     started = time.perf_counter()
     base = load_bundle(args.model)
     origin = {"name": base.name, "sha256": base.sha256}
     config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps,
-                            "refine_hidden": args.hidden, "refine_activation": args.activation})
+                            "refine_hidden": args.hidden, "refine_activation": args.activation,
+                            "refine_mirror": args.mirror_version})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader)

@@ -57,3 +57,50 @@ def test_point_features_append_the_mirror_columns_only_when_asked():
     assert with_mirror.shape == (plain.shape[0], plain.shape[1] + MIRROR_COLUMNS[MirrorGeometry.of(prepared).version])
     np.testing.assert_array_equal(with_mirror[:, :plain.shape[1]], plain)
     assert np.isfinite(with_mirror).all() and (np.abs(with_mirror[:, plain.shape[1]:]) <= 1).all()
+
+
+def wall_with_a_mirror_and_a_doorway(seed=0):
+    """A wall at x = 8 with two holes: a mirror (it gives no return; the ghosts of a box in front
+    of it are first returns behind the wall's plane, label 1) and a doorway (real points in the
+    room behind it, whose mirror images in the wall's plane are air; label 2)."""
+    rng = np.random.default_rng(seed)
+    wall = np.column_stack([np.full(40000, 8.0), rng.uniform(-9, 12, 40000), rng.uniform(-1.6, 4, 40000)])
+    in_mirror = (wall[:, 1] > 2.5) & (wall[:, 1] < 5.0) & (np.abs(wall[:, 2]) < 1.3)
+    in_doorway = (wall[:, 1] > -6.0) & (wall[:, 1] < -3.5) & (wall[:, 2] < 1.5)
+    wall = wall[~in_mirror & ~in_doorway]
+    floor = np.column_stack([rng.uniform(-10, 8, 8000), rng.uniform(-10, 10, 8000), np.full(8000, -1.6)])
+    box = rng.uniform([2.0, 5.0, -1.5], [4.0, 7.0, 1.5], size=(6000, 3))
+    # What the scanner sees in the mirror: the image of the box's face towards it (x = 4).
+    ghost = np.column_stack([np.full(4000, 12.0), rng.uniform(5.3, 6.7, 4000), rng.uniform(-1.2, 1.2, 4000)])
+    beyond = np.column_stack([np.full(4000, 12.0), rng.uniform(-8.0, -5.5, 4000), rng.uniform(-0.5, 1.0, 4000)])
+    points = np.concatenate([wall, floor, box, ghost, beyond])
+    labels = np.concatenate([np.zeros(len(wall) + len(floor) + len(box)), np.ones(len(ghost)),
+                             np.full(len(beyond), 2)]).astype(np.uint8)
+    return points, labels
+
+
+def test_a_mirror_in_a_wall_gives_its_first_return_ghosts_an_image_in_the_walls_plane():
+    points, labels = wall_with_a_mirror_and_a_doorway()
+    prepared = prepare(points, PIPELINE, [0])
+    layer_map = prepared.layer_map
+    layers = sorted_point_layers(layer_map)
+    columns = mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, 3))
+    assert len(columns) == MIRROR_COLUMNS[3]
+    # Version 3 keeps version 2's columns as they are.
+    np.testing.assert_array_equal(np.stack(columns[:5]), np.stack(mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, 2))))
+    enclosure, has, gap_1m, _, free, _ = columns[5:]
+    sorted_labels = labels[layer_map.order]
+    depth = layers.range - layer_map.t_min.reshape(-1)[layers.pixel]
+    first = depth <= 0.5
+    ghost, doorway = first & (sorted_labels == 1), first & (sorted_labels == 2)
+    assert ghost.sum() > 0.8 * (sorted_labels == 1).sum() and doorway.sum() > 0.8 * (sorted_labels == 2).sum()
+    # Both are holes in the wall, so both are reflected in its plane...
+    assert (has[ghost] == 1).mean() > 0.8 and (has[doorway] == 1).mean() > 0.8
+    assert np.median(enclosure[ghost]) >= 0.5 and np.median(enclosure[doorway]) >= 0.5
+    # ...and only the ghosts find the box there; the doorway's images are air the scanner saw through.
+    assert np.median(gap_1m[ghost & (has == 1)]) < np.tanh(0.3)
+    assert np.median(gap_1m[doorway & (has == 1)]) > np.tanh(1.0)
+    assert np.median(free[doorway & (has == 1)]) > 0.3 > np.median(free[ghost & (has == 1)])
+    # The wall and the box in front of it are no holes: no image.
+    wall_or_box = (sorted_labels == 0) & (points[layer_map.order, 0] <= 8.0) & (points[layer_map.order, 2] > -1.5)
+    assert (has[wall_or_box] == 0).mean() > 0.9

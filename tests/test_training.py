@@ -123,3 +123,27 @@ def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_bala
     kept_labels = labels[prepare(points, PIPELINE, LEVELS).layer_map.order]   # the points the map keeps
     assert weight[drawn == 1].sum() == pytest.approx(kept_labels.sum())
     assert weight[drawn == 0].sum() == pytest.approx(kept_labels.size - kept_labels.sum())
+
+
+def test_a_head_on_the_wall_mirror_columns_is_saved_with_its_version_and_scores_a_scan(tmp_path):
+    from model.checkpoint import ModelBundle, load_bundle, save_bundle
+    from model.inference import predict_cells, score_points
+    from model.refinement import GEOMETRY_FEATURES, MIRROR_COLUMNS
+    from model.training import train_refinement
+
+    points, labels = mirror_room()
+    path = tmp_path / "room.npy"
+    np.save(path, np.column_stack([points, labels]).astype(np.float32))
+    torch.manual_seed(0)
+    network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
+    config = TrainConfig(refine_steps=5, refine_hidden=8, refine_mirror=3)
+    head = train_refinement(network, [path], PIPELINE, config, log=lambda line: None)
+    assert head.mirror == 3 and head.in_features == GEOMETRY_FEATURES + MIRROR_COLUMNS[3] + network.config.channels[-1]
+    bundle = ModelBundle("wall-mirror-head", PIPELINE.model_copy(update={"unprojection": "refined"}), network, head)
+    save_bundle(bundle, tmp_path / "model.pt")
+    loaded = load_bundle(tmp_path / "model.pt")
+    assert loaded.refinement.mirror == 3
+    prepared = prepare(points, PIPELINE, LEVELS)
+    prob, cell_feats = predict_cells(loaded, prepared)
+    scores = score_points(loaded, prepared, prob, cell_feats)
+    assert scores.shape == (len(points),) and np.isfinite(scores).all() and ((scores >= 0) & (scores <= 1)).all()
