@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cli.inputs import labelled_files
+from cli.inputs import labelled_files, scan_names
 from model.errors import ScanInputError
 
 MODEL_METHODS = ("model", "eq5", "nearest_sampled", "refined", "ceiling_eq5", "ceiling_nearest_sampled")
@@ -75,16 +75,17 @@ def run(args: argparse.Namespace) -> int:
 
     per_scan: dict[str, dict] = {m: {} for m in methods}
     pooled_labels, pooled_scores = [], {m: [] for m in methods}
-    for path in scan_files(args.inputs):
+    files = scan_files(args.inputs)
+    for path, name in zip(files, scan_names(files)):
         scan = read_scan(path)
         if scan.labels is None:
-            raise ScanInputError(f"{path.name}: no label column or property (1 = virtual) to evaluate against")
+            raise ScanInputError(f"{name}: no label column or property (1 = virtual) to evaluate against")
         labels, scores = station_scores(scan, methods, bundle)
         pooled_labels.append(labels)
         for method in methods:
-            per_scan[method][path.name] = point_metrics(labels, scores[method] >= threshold)
+            per_scan[method][name] = point_metrics(labels, scores[method] >= threshold)
             pooled_scores[method].append(scores[method])
-        print(f"{path.name}: " + ", ".join(f"{m} F1 {per_scan[m][path.name]['f1']:.3f}" for m in methods),
+        print(f"{name}: " + ", ".join(f"{m} F1 {per_scan[m][name]['f1']:.3f}" for m in methods),
               file=sys.stderr, flush=True)
 
     labels = np.concatenate(pooled_labels)

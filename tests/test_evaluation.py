@@ -83,6 +83,21 @@ def test_vpr_evaluate_on_text_and_npy(tmp_path):
     assert (tmp_path / "pr.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_vpr_evaluate_keeps_apart_scans_of_the_same_name_in_different_folders(tmp_path):
+    points, labels = mirror_room()
+    for folder in ("base_a", "base_b"):
+        (tmp_path / folder).mkdir()
+        np.save(tmp_path / folder / "scan.npy", np.column_stack([points, labels]).astype(np.float32))
+    np.save(tmp_path / "other.npy", np.column_stack([points, labels]).astype(np.float32))
+    out = tmp_path / "eval.json"
+    result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", str(tmp_path / "base_a"), str(tmp_path / "base_b"),
+                             str(tmp_path / "other.npy"), "--method", "symmetry", "--json", str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(out.read_text())
+    assert set(figures["per_scan"]["symmetry"]) == {"base_a/scan.npy", "base_b/scan.npy", "other.npy"}
+
+
 def test_symmetry_baseline_gives_the_same_scores_on_every_run():
     # RANSAC samples at random: unseeded, two runs on this office scan differed in 533 points.
     import open3d as o3d
