@@ -1,0 +1,80 @@
+"""The validation figure the default model is chosen by: pooled F1 on each validation group, and
+the mean of the groups (docs/MODEL_CARD.md, "How the default is chosen").
+
+    .venv/bin/python -m bench.validation_groups model/weights/default.pt model/weights/candidate-v8.pt
+
+The groups test different things: the six ordinary kinds (data/val, seeds 500-501), free-standing
+reflectors on our layouts (data/rr_val, 500-503), and geometry no layout has: reflector-free
+synthetic scans cut to a sector and used as point-cloud base scenes with random reflectors
+(data/base_val/*, bench.partial_bases seeds 600-605, two scans each from seed 5000). Pooled over
+all scans, the group with the most ghosts would decide; the mean weighs each the same. Each model
+is scored with its own rule and threshold.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from cli.inputs import labelled_files
+from model.checkpoint import load_bundle
+from model.clean import set_cpu_threads
+from model.evaluation import point_metrics
+from model.inference import predict_cells, score_points
+from model.training import SampleLoader
+
+DEFAULT_GROUPS = ("val=data/val", "rr_val=data/rr_val", "base_val=data/base_val/*")
+
+
+def group_paths(spec: str) -> tuple[str, list[Path]]:
+    """NAME=DIR, or NAME=DIR/* for a set kept as one directory per base scene."""
+    name, _, where = spec.partition("=")
+    if not name or not where:
+        raise argparse.ArgumentTypeError(f"expected NAME=DIR, got {spec!r}")
+    root = Path(where.removesuffix("/*"))
+    folders = sorted(p for p in root.iterdir() if p.is_dir()) if where.endswith("/*") else [root]
+    return name, labelled_files(folders)
+
+
+def group_figures(model: Path, groups: list[tuple[str, list[Path]]]) -> dict:
+    bundle = load_bundle(model).eval()
+    loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
+    figures = {"model": bundle.name, "rule": bundle.pipeline.unprojection, "threshold": bundle.pipeline.threshold,
+               "groups": {}}
+    for name, paths in groups:
+        labels, removed = [], []
+        for path in paths:
+            sample = loader.load(path)
+            prob, cell_feats = predict_cells(bundle, sample.prepared)
+            labels.append(sample.labels)
+            removed.append(score_points(bundle, sample.prepared, prob, cell_feats) >= bundle.pipeline.threshold)
+        figures["groups"][name] = {"scans": len(paths), **point_metrics(np.concatenate(labels), np.concatenate(removed))}
+    figures["mean_f1"] = float(np.mean([g["f1"] for g in figures["groups"].values()]))
+    return figures
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("models", type=Path, nargs="+")
+    parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_GROUPS)})")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    set_cpu_threads()
+    groups = [group_paths(spec) for spec in (args.group or DEFAULT_GROUPS)]
+    results = []
+    print("| model | rule, threshold | " + " | ".join(name for name, _ in groups) + " | mean |")
+    print("|---|---|" + "---|" * (len(groups) + 1))
+    for model in args.models:
+        figures = group_figures(model, groups)
+        results.append({"file": str(model), **figures})
+        cells = " | ".join(f"{g['f1']:.3f} (P {g['precision']:.3f})" for g in figures["groups"].values())
+        print(f"| {figures['model']} | {figures['rule']}, {figures['threshold']} | {cells} | {figures['mean_f1']:.3f} |",
+              flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
