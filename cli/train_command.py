@@ -53,6 +53,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr-schedule", default="cosine", choices=["cosine", "constant"],
                         help="cosine: decay the learning rate to 5 %% of its start over the steps (default)")
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
+    parser.add_argument("--snapshot-every", type=int, default=0, metavar="STEPS",
+                        help="also keep the network's weights every STEPS steps, in CHECKPOINT.snapshots/, "
+                             "to choose among afterwards (scripts/select_snapshot.py); default: never")
     parser.add_argument("--cache-dir", type=Path,
                         help="where prepared maps are kept between runs (default: $XDG_CACHE_HOME/vpr/maps, "
                              "else ~/.cache/vpr/maps); a scan is prepared once, then loaded when a step draws it")
@@ -138,7 +141,7 @@ def run_train(args: argparse.Namespace) -> int:
     pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals, layer_scheme=args.layers)
     config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
                          refine_activation=args.refine_activation,
-                         lr_schedule=args.lr_schedule)
+                         lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every)
     return _fit(args, pipeline, network, config, args.name)
 
 
@@ -155,5 +158,5 @@ def run_finetune(args: argparse.Namespace) -> int:
     base.network.train()
     config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
                          refine_activation=args.refine_activation,
-                         lr_schedule=args.lr_schedule)
+                         lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every)
     return _fit(args, base.pipeline, base.network, config, args.name or f"{base.name}-finetuned")

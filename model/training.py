@@ -49,6 +49,10 @@ class TrainConfig(BaseModel):
     flip_probability: float = 0.5
     validate_every: int = 100
     checkpoint_every: int = 100
+    # Every this many steps the network's weights are also kept (0: never) in snapshot_dir(checkpoint),
+    # to be chosen among afterwards on a validation figure the run itself does not compute
+    # (scripts/select_snapshot.py: the mean over validation groups).
+    snapshot_every: int = 0
     seed: int = 0
     refine_steps: int = 1500
     refine_points_per_scan: int = 60000
@@ -288,6 +292,12 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
             if "f1" in entry and entry["f1"] > best["f1"]:
                 best = {"f1": entry["f1"], "step": done,
                         "network": {k: v.detach().clone() for k, v in network.state_dict().items()}}
+        if config.snapshot_every and done % config.snapshot_every == 0:
+            snapshots = snapshot_dir(checkpoint)
+            snapshots.mkdir(parents=True, exist_ok=True)
+            tmp = snapshots / f".step_{done:06d}.tmp"
+            torch.save(network.state_dict(), tmp)
+            tmp.replace(snapshots / f"step_{done:06d}.pt")
         if done % config.checkpoint_every == 0 or done == config.steps:
             tmp = checkpoint.with_suffix(".tmp")
             torch.save({"network": network.state_dict(), "optimizer": optimizer.state_dict(),
@@ -300,6 +310,11 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
         network.load_state_dict(best["network"])
         log(f"keeping the network of step {best['step']} (validation F1 {best['f1']:.4f})")
     return history
+
+
+def snapshot_dir(checkpoint: Path) -> Path:
+    """Where a run with TrainConfig.snapshot_every keeps its snapshots: step_NNNNNN.pt, network weights."""
+    return checkpoint.with_suffix(".snapshots")
 
 
 def checkpoint_seconds(state: dict | Path) -> float:

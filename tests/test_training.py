@@ -147,3 +147,42 @@ def test_a_head_on_the_wall_mirror_columns_is_saved_with_its_version_and_scores_
     prob, cell_feats = predict_cells(loaded, prepared)
     scores = score_points(loaded, prepared, prob, cell_feats)
     assert scores.shape == (len(points),) and np.isfinite(scores).all() and ((scores >= 0) & (scores <= 1)).all()
+
+
+def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the_validation_groups(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from model.checkpoint import ModelBundle, load_bundle, save_bundle
+    from model.training import snapshot_dir
+
+    torch.manual_seed(0)
+    network = VirtualPointNet(NetworkConfig.preset("cpu"))
+    config = TrainConfig(steps=6, lr=3e-3, checkpoint_every=3, snapshot_every=2)
+    checkpoint = tmp_path / "run.ckpt"
+    train_network(network, [network_sample(small_sample())], [], PIPELINE, config, checkpoint, log=lambda m: None)
+    snapshots = sorted(p.name for p in snapshot_dir(checkpoint).iterdir())
+    assert snapshots == ["step_000002.pt", "step_000004.pt", "step_000006.pt"]
+    last = torch.load(snapshot_dir(checkpoint) / "step_000006.pt", weights_only=True)
+    assert all(torch.equal(last[k], v) for k, v in network.state_dict().items())
+
+    save_bundle(ModelBundle("run", PIPELINE, network.eval()), tmp_path / "run.pt")
+    for group, seed in (("a", 1), ("b", 2)):
+        points, labels = mirror_room(seed)
+        (tmp_path / group).mkdir()
+        np.save(tmp_path / group / "room.npy", np.column_stack([points, labels]).astype(np.float32))
+    out = tmp_path / "kept.pt"
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
+                             "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}"],
+                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    kept = load_bundle(out).metadata["kept_snapshot"]
+    assert [s["step"] for s in kept["snapshots"]] == [2, 4, 6]
+    best = max(kept["snapshots"], key=lambda s: s["mean_f1"])
+    assert kept["step"] == best["step"]
+    assert best["mean_f1"] == np.mean([best["groups"]["a"], best["groups"]["b"]])
+    chosen = torch.load(snapshot_dir(checkpoint) / f"step_{kept['step']:06d}.pt", weights_only=True)
+    assert all(torch.equal(chosen[k], v) for k, v in load_bundle(out).network.state_dict().items())

@@ -1,0 +1,62 @@
+"""Keep the network snapshot of a training run with the best mean of the validation groups' F1.
+
+    .venv/bin/vpr finetune ... -o runs/net_v9.pt --snapshot-every 500
+    PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py runs/net_v9.pt -o runs/net_v9_kept.pt
+
+A run keeps the network of its best validation step by F1 pooled over all validation scans,
+which the group with the most ghosts decides; here each group (bench.validation_groups: the
+ordinary kinds, free-standing reflectors, unseen geometry) weighs the same. Each snapshot's
+network is scored alone (nearest sampled range, threshold 0.5), as during training. The output is
+the run's model file with the kept network; its head still needs training on it
+(scripts/retrain_head.py).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bench.validation_groups import DEFAULT_GROUPS, group_paths
+from model.checkpoint import load_bundle, save_bundle
+from model.clean import set_cpu_threads
+from model.training import SampleLoader, snapshot_dir, validate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("model", type=Path, help="the run's model file (its map settings and metadata are kept)")
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    parser.add_argument("--snapshots", type=Path, help="default: the run's MODEL.snapshots/")
+    parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_GROUPS)})")
+    args = parser.parse_args()
+    set_cpu_threads()
+    bundle = load_bundle(args.model)
+    directory = args.snapshots or snapshot_dir(args.model.with_suffix(".ckpt"))
+    snapshots = sorted(directory.glob("step_*.pt"))
+    if not snapshots:
+        raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
+    pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
+    loader = SampleLoader(pipeline, bundle.network.config.path_levels, None)
+    groups = {name: [loader.load(path) for path in paths]
+              for name, paths in (group_paths(spec) for spec in (args.group or DEFAULT_GROUPS))}
+    scored = []
+    print("| step | " + " | ".join(groups) + " | mean |\n|---|" + "---|" * (len(groups) + 1))
+    for path in snapshots:
+        bundle.network.load_state_dict(torch.load(path, weights_only=True))
+        f1 = {name: validate(bundle.network, samples, pipeline)["f1"] for name, samples in groups.items()}
+        step = int(path.stem.removeprefix("step_"))
+        scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values())))})
+        print(f"| {step} | " + " | ".join(f"{v:.3f}" for v in f1.values()) + f" | {scored[-1]['mean_f1']:.3f} |", flush=True)
+    best = max(scored, key=lambda s: s["mean_f1"])
+    bundle.network.load_state_dict(torch.load(directory / f"step_{best['step']:06d}.pt", weights_only=True))
+    bundle.network.eval()
+    bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": "mean of the validation groups' F1",
+                                        "snapshots": scored}
+    print(f"keeping step {best['step']} (mean F1 {best['mean_f1']:.4f})")
+    print(args.output, save_bundle(bundle, args.output))
+
+
+if __name__ == "__main__":
+    main()
