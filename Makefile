@@ -34,7 +34,7 @@ down:
 bench: setup
 	$(PY) -m bench.run_all
 
-# The shipped model, from nothing (about 3.5 h on 2 cores; resumable): docs/MODEL_CARD.md
+# The shipped model, from nothing (about 6 h on 2 cores; resumable): docs/MODEL_CARD.md
 retrain-model: setup
 	bash scripts/retrain_default_model.sh
 

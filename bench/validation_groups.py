@@ -1,7 +1,7 @@
 """The validation figure the default model is chosen by: pooled F1 on each validation group, and
 the mean of the groups (docs/MODEL_CARD.md, "How the default is chosen").
 
-    .venv/bin/python -m bench.validation_groups model/weights/default.pt model/weights/candidate-v8.pt
+    .venv/bin/python -m bench.validation_groups model/weights/default.pt model/weights/v6.pt
 
 The groups test different things: the six ordinary kinds (data/val, seeds 500-501), free-standing
 reflectors on our layouts (data/rr_val, 500-503), and geometry no layout has: reflector-free

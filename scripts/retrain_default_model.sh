@@ -3,7 +3,9 @@
 # describes: ray-traced data, a first network on 48 scans, a second stage on 240 scans started from
 # it (both with the paper's uniform 5 m layers and a constant learning rate, as they were run), a
 # third stage on the same 240 scans with geometric layers and a cosine-decaying rate, the refinement
-# head (mirror features) on 240 scans the network never saw. About 3.5 h on 2 CPU cores.
+# head (mirror features) on 240 scans the network never saw: vpr-cpu-v6, kept as model/weights/v6.pt.
+# Then stage 4 on free-standing reflectors and stage 5 on sector base scenes, the snapshot with the
+# best mean over the validation groups, and the head: vpr-cpu-v9. About 6 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,7 +28,33 @@ $VPR synth -o "$DATA/test" --kinds $kinds --count 4 --seed 1000    # held-out te
     --layers uniform --lr-schedule constant
 # Stage 3 and the head (version 2 mirror features, 64 wide, 36,000 steps, 240 head scans): vpr-cpu-v6.
 # The shipped file got its head in a later run on stage 3's network (scripts/retrain_head.py); same recipe.
-$VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" "$DATA/refine2" "$DATA/refine3" \
+[ -f "$RUNS/cpu_v6.pt" ] || $VPR train --train "$DATA/train2" --val "$DATA/val" --refine "$DATA/refine" "$DATA/refine2" "$DATA/refine3" \
     -o "$RUNS/cpu_v6.pt" --init "$RUNS/cpu_v2.pt" --steps 7000 --refine-steps 36000 --refine-hidden 64 \
     --name vpr-cpu-v6 --layers geometric
-.venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v6.pt"   # rule + threshold by validation F1, installs it
+if [ ! -f "$RUNS/net_v8.pt" ]; then   # v6 installed (rule + threshold by validation F1): stage 4 starts from it
+    .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v6.pt"
+    cp model/weights/default.pt model/weights/v6.pt
+fi
+# Stage 4: free-standing reflectors (vpr-cpu-v8's network: the best pooled validation step, 600, kept).
+$VPR synth -o "$DATA/rr_train" --kinds random_reflectors --count 80 --seed 0
+$VPR synth -o "$DATA/rr_val" --kinds random_reflectors --count 4 --seed 500
+$VPR synth -o "$DATA/rr_refine" --kinds random_reflectors --count 40 --seed 100
+[ -f "$RUNS/net_v8.pt" ] || $VPR finetune --model model/weights/default.pt --train "$DATA/train2" "$DATA/rr_train" \
+    --val "$DATA/val" "$DATA/rr_val" --refine "$DATA/val" --refine-steps 200 --refine-hidden 64 \
+    -o "$RUNS/net_v8.pt" --steps 4000 --lr 2e-4 --name vpr-cpu-v8
+# Stage 5: geometry no layout has (reflector-free synthetic scans cut to a sector, as point-cloud base
+# scenes with random reflectors), snapshots every 500 steps, the best mean over the validation groups
+# kept (the shipped run kept snapshots from step 2,000 on only), then the head: vpr-cpu-v9.
+PYTHONPATH=. .venv/bin/python -m bench.partial_bases -o "$DATA/partial_bases" --seeds 600-605
+PYTHONPATH=. .venv/bin/python -m bench.partial_bases -o "$DATA/partial_bases_train" --seeds 700-739
+for f in "$DATA"/partial_bases/*.ply; do $VPR synth -o "$DATA/base_val/$(basename "$f" .ply)" --base "$f" --count 2 --seed 5000; done
+for f in "$DATA"/partial_bases_train/*.ply; do $VPR synth -o "$DATA/base_train/$(basename "$f" .ply)" --base "$f" --count 2 --seed 6000; done
+[ -f "$RUNS/net_v9.pt" ] || $VPR finetune --model "$RUNS/net_v8.pt" --train "$DATA/train2" "$DATA/rr_train" "$DATA"/base_train/* \
+    --val "$DATA/val" "$DATA/rr_val" "$DATA"/base_val/* --refine "$DATA/val" --refine-steps 200 --refine-hidden 64 \
+    -o "$RUNS/net_v9.pt" --steps 4000 --lr 2e-4 --name vpr-cpu-v9 --snapshot-every 500
+[ -f "$RUNS/net_v9_kept.pt" ] || PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py "$RUNS/net_v9.pt" \
+    -o "$RUNS/net_v9_kept.pt" --min-step 2000
+[ -f "$RUNS/cpu_v9.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$RUNS/net_v9_kept.pt" -o "$RUNS/cpu_v9.pt" \
+    --name vpr-cpu-v9 --refine "$DATA/refine" "$DATA/refine2" "$DATA/refine3" "$DATA/rr_refine" \
+    --val "$DATA/val" "$DATA/rr_val" --steps 36000 --hidden 64
+PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v9.pt" --val "$DATA/val" "$DATA/rr_val"   # installs it

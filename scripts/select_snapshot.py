@@ -29,12 +29,14 @@ def main() -> None:
     parser.add_argument("model", type=Path, help="the run's model file (its map settings and metadata are kept)")
     parser.add_argument("-o", "--output", type=Path, required=True)
     parser.add_argument("--snapshots", type=Path, help="default: the run's MODEL.snapshots/")
+    parser.add_argument("--min-step", type=int, default=0, help="only snapshots from this step on")
     parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_GROUPS)})")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
     directory = args.snapshots or snapshot_dir(args.model.with_suffix(".ckpt"))
-    snapshots = sorted(directory.glob("step_*.pt"))
+    snapshots = [path for path in sorted(directory.glob("step_*.pt"))
+                 if int(path.stem.removeprefix("step_")) >= args.min_step]
     if not snapshots:
         raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})

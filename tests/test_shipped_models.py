@@ -12,7 +12,7 @@ from model.synth import ScannerParams, generate_scan
 WEIGHTS = Path(__file__).resolve().parent.parent / "model" / "weights"
 
 
-@pytest.mark.parametrize("name", ["default.pt", "candidate-v8.pt"])
+@pytest.mark.parametrize("name", ["default.pt", "v6.pt"])
 def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else(name):
     bundle = load_bundle(WEIGHTS / name)
     assert bundle.pipeline.unprojection == "refined" and 0.3 <= bundle.pipeline.threshold <= 0.9
