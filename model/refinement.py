@@ -105,6 +105,8 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     the gap to the nearest return at q's range, squashed at 1 m and at 0.25 m; the free space
     beyond q, the most over the 3 x 3 pixels. Version 2 adds the free space at q's own pixel, and
     counts a pixel without a return, in a row the scanner covered, as seen through to any range.
+    Version 3 adds six for first returns, which have no surface in front: an enclosure, and the
+    same five image columns in the plane of a surface around them (wall_planes).
     """
     flat_t_min = layer_map.t_min.reshape(-1)
     depth = layers.range - flat_t_min[layers.pixel]
@@ -194,6 +196,7 @@ def _wall_mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror:
                            mirror.normals[plane])
     for column, value in zip(out[1:], _image_values(layer_map, mirror, image)):
         column[hole] = value
+
 
 def _image_lookup(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> tuple[np.ndarray, ...]:
     """For each mirror image q (K, 3): the gap from q's range to the nearest return at q's pixel
