@@ -18,25 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from cli.inputs import labelled_files
+from cli.inputs import DEFAULT_VALIDATION_GROUPS, validation_group
 from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
 from model.evaluation import point_metrics
 from model.inference import predict_cells, score_points
 from model.training import SampleLoader
-
-DEFAULT_GROUPS = ("val=data/val", "rr_val=data/rr_val", "base_val=data/base_val/*")
-
-
-def group_paths(spec: str) -> tuple[str, list[Path]]:
-    """NAME=DIR, or NAME=DIR/* for a set kept as one directory per base scene."""
-    name, _, where = spec.partition("=")
-    if not name or not where:
-        raise argparse.ArgumentTypeError(f"expected NAME=DIR, got {spec!r}")
-    root = Path(where.removesuffix("/*"))
-    folders = sorted(p for p in root.iterdir() if p.is_dir()) if where.endswith("/*") else [root]
-    return name, labelled_files(folders)
-
 
 def group_figures(model: Path, groups: list[tuple[str, list[Path]]]) -> dict:
     bundle = load_bundle(model).eval()
@@ -58,11 +45,11 @@ def group_figures(model: Path, groups: list[tuple[str, list[Path]]]) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", type=Path, nargs="+")
-    parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_GROUPS)})")
+    parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_VALIDATION_GROUPS)})")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     set_cpu_threads()
-    groups = [group_paths(spec) for spec in (args.group or DEFAULT_GROUPS)]
+    groups = [validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS)]
     results = []
     print("| model | rule, threshold | " + " | ".join(name for name, _ in groups) + " | mean |")
     print("|---|---|" + "---|" * (len(groups) + 1))

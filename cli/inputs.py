@@ -6,6 +6,11 @@ from pathlib import Path
 LABELLED_SUFFIXES = (".npy", ".txt", ".xyz", ".ply", ".las", ".laz", ".pcd", ".e57")
 
 
+# The validation groups the default model is chosen by (docs/MODEL_CARD.md, "How the default is
+# chosen"): the ordinary kinds, free-standing reflectors, sector base scenes (one folder per base).
+DEFAULT_VALIDATION_GROUPS = ("val=data/val", "rr_val=data/rr_val", "base_val=data/base_val/*")
+
+
 def labelled_files(items: list[Path] | None) -> list[Path]:
     files: list[Path] = []
     for item in items or []:
@@ -30,3 +35,14 @@ def scan_names(paths: list[Path]) -> list[str]:
         counts = {name: names.count(name) for name in names}
         names = ["/".join(path.parts[-depth:]) if counts[name] > 1 else name for path, name in zip(paths, names)]
     return names
+
+
+def validation_group(spec: str) -> tuple[str, list[Path]]:
+    """NAME=DIR, or NAME=DIR/* for a set kept as one directory per base scene: the group's name
+    and its labelled files."""
+    name, _, where = spec.partition("=")
+    if not name or not where:
+        raise ValueError(f"expected NAME=DIR or NAME=DIR/*, got {spec!r}")
+    root = Path(where.removesuffix("/*"))
+    folders = sorted(p for p in root.iterdir() if p.is_dir()) if where.endswith("/*") else [root]
+    return name, labelled_files(folders)

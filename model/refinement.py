@@ -130,17 +130,6 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     return columns
 
 
-def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> list[np.ndarray]:
-    """The image columns of mirror_columns for images q: has an image, the nearest return's gap
-    at 1 m and 0.25 m, the free space over 3 x 3 pixels and (version 2 on) at q's own pixel."""
-    nearest_gap, free_space, own_free = _image_lookup(layer_map, mirror, image)
-    values = [np.ones(len(image), dtype=np.float32), _clip_gap(nearest_gap, 1.0), _clip_gap(nearest_gap, 0.25),
-              _clip_gap(free_space, 2.0)]
-    if mirror.version >= 2:
-        values.append(_clip_gap(own_free, 2.0))
-    return values
-
-
 def wall_planes(layer_map: LayerMap, mirror: MirrorGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel, a surface around it that a mirror set into it would lie in.
 
@@ -198,10 +187,11 @@ def _wall_mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror:
         column[hole] = value
 
 
-def _image_lookup(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> tuple[np.ndarray, ...]:
-    """For each mirror image q (K, 3): the gap from q's range to the nearest return at q's pixel
-    and its eight neighbours (in the layers bracketing q's range), the most free space beyond q
-    over those pixels, and the free space at q's own pixel (see mirror_columns)."""
+def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> list[np.ndarray]:
+    """The image columns of mirror_columns for mirror images q (K, 3): has an image; the gap from
+    q's range to the nearest return at q's pixel and its eight neighbours (in the layers
+    bracketing q's range), squashed at 1 m and at 0.25 m; the most free space beyond q over those
+    pixels; and (version 2 on) the free space at q's own pixel."""
     num_layers, h, w = layer_map.ranges.shape
     hw = h * w
     flat_rng, flat_valid, flat_t_min = layer_map.ranges.ravel(), layer_map.valid.ravel(), layer_map.t_min.reshape(-1)
@@ -233,7 +223,11 @@ def _image_lookup(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray
             free_space = np.maximum(free_space, free)
             if du == dv == 0:
                 own_free = free
-    return nearest_gap, free_space, own_free
+    values = [np.ones(len(image), dtype=np.float32), _clip_gap(nearest_gap, 1.0), _clip_gap(nearest_gap, 0.25),
+              _clip_gap(free_space, 2.0)]
+    if mirror.version >= 2:
+        values.append(_clip_gap(own_free, 2.0))
+    return values
 
 
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,

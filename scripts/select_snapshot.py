@@ -4,8 +4,8 @@
     PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py runs/net_v9.pt -o runs/net_v9_kept.pt
 
 A run keeps the network of its best validation step by F1 pooled over all validation scans,
-which the group with the most ghosts decides; here each group (bench.validation_groups: the
-ordinary kinds, free-standing reflectors, unseen geometry) weighs the same. Each snapshot's
+which the group with the most ghosts decides; here each group (cli.inputs.DEFAULT_VALIDATION_GROUPS:
+the ordinary kinds, free-standing reflectors, unseen geometry) weighs the same. Each snapshot's
 network is scored alone (nearest sampled range, threshold 0.5), as during training. The output is
 the run's model file with the kept network; its head still needs training on it
 (scripts/retrain_head.py).
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench.validation_groups import DEFAULT_GROUPS, group_paths
+from cli.inputs import DEFAULT_VALIDATION_GROUPS, validation_group
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
 from model.training import SampleLoader, snapshot_dir, validate
@@ -30,7 +30,7 @@ def main() -> None:
     parser.add_argument("-o", "--output", type=Path, required=True)
     parser.add_argument("--snapshots", type=Path, help="default: the run's MODEL.snapshots/")
     parser.add_argument("--min-step", type=int, default=0, help="only snapshots from this step on")
-    parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_GROUPS)})")
+    parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_VALIDATION_GROUPS)})")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
@@ -42,7 +42,7 @@ def main() -> None:
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
     loader = SampleLoader(pipeline, bundle.network.config.path_levels, None)
     groups = {name: [loader.load(path) for path in paths]
-              for name, paths in (group_paths(spec) for spec in (args.group or DEFAULT_GROUPS))}
+              for name, paths in (validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS))}
     scored = []
     print("| step | " + " | ".join(groups) + " | mean |\n|---|" + "---|" * (len(groups) + 1))
     for path in snapshots:
