@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from model.errors import ScanInputError
+from model.unprojection import UNPROJECTION_RULES
 
 OUTPUT_FORMATS = ("e57", "las", "laz", "ply", "pcd", "ptx", "pts", "xyz", "txt", "text", "npy")
 
@@ -54,9 +55,10 @@ def register(subparsers) -> None:
     parser.add_argument("--scores-out", type=Path, help="float32 .npy probability of being virtual per point")
     parser.add_argument("--threshold", type=parse_threshold, help="probability at or above which a point is "
                                                                   "virtual (default: the model's own)")
-    parser.add_argument("--rule", choices=["eq5", "nearest_sampled", "refined"],
+    parser.add_argument("--rule", choices=list(UNPROJECTION_RULES),
                         help="how cell probabilities become point labels (default: the model's own; the "
-                             "shipped model's is refined). eq5 is faster and less accurate (docs/RESULTS.md); "
+                             "shipped model's is voted: the refinement head, then the neighbourhood vote). "
+                             "eq5 is faster and less accurate (docs/RESULTS.md); "
                              "the threshold follows the rule unless --threshold is given")
     parser.add_argument("--origin", type=parse_origin, default=None,
                         help="sensor position x,y,z in the file's frame, for files without a pose (E57 and "

@@ -12,9 +12,10 @@ from model.errors import ModelNotInstalledError, ScanInputError
 from model.file_hash import file_sha256
 from model.network import NetworkConfig, VirtualPointNet
 from model.refinement import MIRROR_COLUMNS, RefinementHead
+from model.unprojection import UNPROJECTION_RULES
+from model.vote import VOTE_FEATURES, VoteHead
 
 FORMAT = "vpr-model/1"
-UNPROJECTION_RULES = ("eq5", "nearest_sampled", "refined")
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.pt"
 
 
@@ -26,11 +27,13 @@ class ModelBundle:
     refinement: RefinementHead | None = None
     metadata: dict = field(default_factory=dict)
     sha256: str = ""
+    vote: VoteHead | None = None        # the neighbourhood vote (model/vote.py) of the rule "voted"
 
     def eval(self) -> "ModelBundle":
         self.network.eval()
-        if self.refinement is not None:
-            self.refinement.eval()
+        for head in (self.refinement, self.vote):
+            if head is not None:
+                head.eval()
         return self
 
     def calibrated_threshold(self, rule: str) -> float | None:
@@ -50,6 +53,8 @@ class ModelBundle:
             raise ScanInputError(f"unknown unprojection rule {rule!r}; choose one of {', '.join(UNPROJECTION_RULES)}")
         if rule == "refined" and self.refinement is None:
             raise ScanInputError(f"model {self.name!r} has no refinement head; choose the rule eq5 or nearest_sampled")
+        if rule == "voted" and (self.vote is None or self.refinement is None):
+            raise ScanInputError(f"model {self.name!r} has no vote head; choose another rule than voted")
         threshold = self.calibrated_threshold(rule) if threshold is None else threshold
         if threshold is None:
             raise ScanInputError(f"model {self.name!r} records no threshold calibrated for the rule {rule!r}; "
@@ -71,6 +76,9 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
             "in_features": bundle.refinement.in_features, "mirror": bundle.refinement.mirror,
             "hidden": bundle.refinement.hidden, "activation": bundle.refinement.activation,
             "state": bundle.refinement.state_dict()},
+        # Absent from files before vpr-cpu-v10, which load with no vote head.
+        "vote": None if bundle.vote is None else {
+            "in_features": bundle.vote.in_features, "hidden": bundle.vote.hidden, "state": bundle.vote.state_dict()},
         "metadata": bundle.metadata,
     }
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -109,6 +117,13 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
                                     hidden=payload["refinement"].get("hidden", 48),   # 48 before it was kept
                                     activation=payload["refinement"].get("activation", "gelu"))
         refinement.load_state_dict(payload["refinement"]["state"])
+    vote = None
+    if payload.get("vote") is not None:
+        if payload["vote"]["in_features"] != VOTE_FEATURES:
+            raise ScanInputError(f"{path}: its vote head reads {payload['vote']['in_features']} features, this vpr "
+                                 f"computes {VOTE_FEATURES}; update vpr")
+        vote = VoteHead(payload["vote"]["in_features"], payload["vote"]["hidden"])
+        vote.load_state_dict(payload["vote"]["state"])
     return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),
-                       sha256=file_sha256(path)).eval()
+                       sha256=file_sha256(path), vote=vote).eval()

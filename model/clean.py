@@ -55,7 +55,7 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     timings.update(inference=t1 - t0, unprojection=t2 - t1)
     labels = (scores >= threshold).astype(np.uint8)
     warnings = []
-    if bundle.pipeline.unprojection == "refined" and threshold < REFINE_GATE:
+    if bundle.pipeline.unprojection in ("refined", "voted") and threshold < REFINE_GATE:
         warnings.append(f"threshold {threshold:g} is below the refinement gate {REFINE_GATE:g}: points whose "
                         "neighbourhood has no cell at the gate are judged by cell probabilities, not by the head")
     return CleanResult(scores=scores, labels=labels, threshold=threshold,

@@ -22,7 +22,7 @@ class PipelineConfig(BaseModel):
     projection: Literal["layerwise", "interval"] = "layerwise"
     normals: Literal["pca", "gradient"] = "pca"
     paths: PathConfig = PathConfig()
-    unprojection: Literal["eq5", "nearest_sampled", "refined"] = "nearest_sampled"
+    unprojection: Literal["eq5", "nearest_sampled", "refined", "voted"] = "nearest_sampled"
     threshold: float = Field(0.5, ge=0.0, le=1.0)
     # Robustness ablations of the paper's Table 2b only; both 0 in every shipped model.
     normal_noise_deg: float = Field(0.0, ge=0.0, description="tilt every normal by U[0, this] degrees")

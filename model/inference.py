@@ -9,6 +9,7 @@ import torch
 from model.checkpoint import ModelBundle
 from model.prepare import PreparedMap, batch_csr
 from model.refinement import MapTables, MirrorGeometry, point_features
+from model.vote import vote_scores
 from model.unprojection import (
     scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
 
@@ -54,7 +55,8 @@ def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarra
 def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
                  cell_feats: np.ndarray, rule: str | None = None) -> np.ndarray:
     """The probability of being virtual for every input point, in input order (rule: the bundle's
-    unprojection unless given; "refined" needs a bundle with a refinement head)."""
+    unprojection unless given; "refined" needs a bundle with a refinement head, "voted" one with
+    a refinement head and a vote head)."""
     rule = rule or bundle.pipeline.unprojection
     layer_map = prepared.layer_map
     if rule == "eq5":
@@ -62,30 +64,42 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     if rule == "nearest_sampled":
         return unproject_nearest_sampled(layer_map, prob)
     if rule == "refined":
-        if bundle.refinement is None:
-            raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
-        # Only points near a likely ghost go through the head: a point whose pixel and eight
-        # neighbours have no cell at REFINE_GATE or above keeps that neighbourhood's highest cell
-        # probability as its score (below the gate, so below any sensible threshold). Most of
-        # a scan is such points, and the head's ~50 features a point are what it costs.
-        tables = MapTables.of(prob)
-        mirror = MirrorGeometry.of(prepared, bundle.refinement.mirror) if bundle.refinement.mirror else None
-        nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
-        sorted_scores = nearby[layer_map.sorted_pixel]
-        candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
-        # In chunks: the point features for a 10M-point scan at once would be 2 GB, and the
-        # per-point layer bookkeeping another 0.7 GB. Chunks write disjoint positions, so the
-        # threads share `sorted_scores` without a lock; at most `workers` chunks are in memory.
-        def score_chunk(start: int) -> None:
-            positions = candidates[start:start + REFINE_CHUNK]
-            feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables,
-                                   mirror)
-            with torch.inference_mode():
-                sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
-
-        starts = range(0, candidates.size, REFINE_CHUNK)
-        workers = max(1, min(refinement_workers(), len(starts)))
-        with ThreadPoolExecutor(workers, thread_name_prefix="vpr-refine") as pool:
-            list(pool.map(score_chunk, starts))   # list(): re-raises a chunk's error here
-        return scatter_to_input(layer_map, sorted_scores)
+        return scatter_to_input(layer_map, refined_sorted_scores(bundle, prepared, prob, cell_feats))
+    if rule == "voted":
+        if bundle.vote is None:
+            raise ValueError(f"model {bundle.name!r} has no vote head; use refined, eq5 or nearest_sampled")
+        refined = refined_sorted_scores(bundle, prepared, prob, cell_feats)
+        return scatter_to_input(layer_map, vote_scores(bundle.vote, prepared.points, refined, in_place=True))
     raise ValueError(f"unknown unprojection rule {rule!r}")
+
+
+def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
+                          cell_feats: np.ndarray) -> np.ndarray:
+    """The refinement head's score of every kept point, in the map's sorted order."""
+    layer_map = prepared.layer_map
+    if bundle.refinement is None:
+        raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
+    # Only points near a likely ghost go through the head: a point whose pixel and eight
+    # neighbours have no cell at REFINE_GATE or above keeps that neighbourhood's highest cell
+    # probability as its score (below the gate, so below any sensible threshold). Most of
+    # a scan is such points, and the head's ~50 features a point are what it costs.
+    tables = MapTables.of(prob)
+    mirror = MirrorGeometry.of(prepared, bundle.refinement.mirror) if bundle.refinement.mirror else None
+    nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
+    sorted_scores = nearby[layer_map.sorted_pixel]
+    candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
+    # In chunks: the point features for a 10M-point scan at once would be 2 GB, and the
+    # per-point layer bookkeeping another 0.7 GB. Chunks write disjoint positions, so the
+    # threads share `sorted_scores` without a lock; at most `workers` chunks are in memory.
+    def score_chunk(start: int) -> None:
+        positions = candidates[start:start + REFINE_CHUNK]
+        feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables,
+                               mirror)
+        with torch.inference_mode():
+            sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
+
+    starts = range(0, candidates.size, REFINE_CHUNK)
+    workers = max(1, min(refinement_workers(), len(starts)))
+    with ThreadPoolExecutor(workers, thread_name_prefix="vpr-refine") as pool:
+        list(pool.map(score_chunk, starts))   # list(): re-raises a chunk's error here
+    return sorted_scores

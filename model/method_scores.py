@@ -14,7 +14,7 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
     from model.baselines.symmetry import symmetry_scores
 
     out: dict[str, np.ndarray] = {}
-    model_methods = [m for m in methods if m in ("model", "eq5", "nearest_sampled", "refined")
+    model_methods = [m for m in methods if m in ("model", "eq5", "nearest_sampled", "refined", "voted")
                      or m.startswith("ceiling_")]
     if model_methods:
         from model.inference import predict_cells, score_points

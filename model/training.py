@@ -329,6 +329,22 @@ def checkpoint_seconds(state: dict | Path) -> float:
     return float(state["history"][-1]["seconds"]) if state.get("history") else 0.0
 
 
+def balanced_draw(labels: np.ndarray, rows: np.ndarray, points: int,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """At most `points` of `rows`: up to half of them virtual and the rest real, each class drawn
+    uniformly, and each drawn row's weight (its class's rows) / (its class's drawn rows), so the
+    weighted draw has the true class balance. Both classes are drawn: keeping every virtual point
+    first left no room for real ones in scans with more ghosts than `points` (dense streets), and
+    the head learned that a dense scan is all ghosts."""
+    virtual = rows[labels[rows] == 1]
+    real = rows[labels[rows] == 0]
+    take_virtual = rng.choice(virtual, size=min(virtual.size, points // 2), replace=False)
+    take_real = rng.choice(real, size=min(real.size, points - take_virtual.size), replace=False)
+    weight = np.concatenate([np.full(take_virtual.size, virtual.size / max(take_virtual.size, 1)),
+                             np.full(take_real.size, real.size / max(take_real.size, 1))])
+    return np.concatenate([take_virtual, take_real]), weight
+
+
 def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: PipelineConfig,
                     points_per_scan: int, rng: np.random.Generator,
                     loader: SampleLoader | None = None,
@@ -339,31 +355,34 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
     by (its points in the scan) / (points drawn), so the weighted sample has the scan's true class
     balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time."""
     bundle = ModelBundle("refinement", pipeline, network).eval()
-    loader = loader or SampleLoader(pipeline, network.config.path_levels, None)
-    feats, labels = [], []
-    if progress is not None:
-        progress.start("refine maps", len(paths), every=max(1, len(paths) // 10))
-    for done, path in enumerate(paths, 1):
-        if progress is not None and done > 1:
-            progress.update(done - 1)
-        sample = loader.load(path)
+
+    def draw(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         layer_map = sample.prepared.layer_map
         point_labels = sample.labels[layer_map.order]
-        virtual = np.flatnonzero(point_labels == 1)
-        real = np.flatnonzero(point_labels == 0)
-        # Both classes are sampled: keeping every virtual point first left no room for real ones in
-        # scans with more ghosts than points_per_scan (dense streets), and the head learned that a
-        # dense scan is all ghosts.
-        take_virtual = rng.choice(virtual, size=min(virtual.size, points_per_scan // 2), replace=False)
-        take_real = rng.choice(real, size=min(real.size, points_per_scan - take_virtual.size), replace=False)
-        chosen = np.concatenate([take_virtual, take_real])
+        chosen, weight = balanced_draw(point_labels, np.arange(point_labels.size), points_per_scan, rng)
         # A point's features depend on the map and on it alone: only the drawn points are computed.
-        feats.append(point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats,
-                                    mirror=MirrorGeometry.of(sample.prepared, mirror)))
-        weight = np.concatenate([np.full(take_virtual.size, virtual.size / max(take_virtual.size, 1)),
-                                 np.full(take_real.size, real.size / max(take_real.size, 1))])
-        labels.append(np.stack([point_labels[chosen], weight], axis=1))
+        feats = point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats,
+                               mirror=MirrorGeometry.of(sample.prepared, mirror))
+        return feats, np.stack([point_labels[chosen], weight], axis=1)
+
+    return rows_of_scans(paths, draw, loader or SampleLoader(pipeline, network.config.path_levels, None),
+                         progress, "refine maps")
+
+
+def rows_of_scans(paths: list[Path], draw: Callable[[Sample], tuple[np.ndarray, np.ndarray]],
+                  loader: SampleLoader, progress: Progress | None, stage: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """A head's training rows: `draw(sample)` gives one scan's (features, (label, weight) rows);
+    scans are prepared (or loaded from the loader's map cache) one at a time."""
+    feats, labels = [], []
+    if progress is not None:
+        progress.start(stage, len(paths), every=max(1, len(paths) // 10))
+    for done, path in enumerate(paths, 1):
+        if progress is not None and done > 1:
+            progress.update(done - 1)
+        scan_feats, scan_labels = draw(loader.load(path))
+        feats.append(scan_feats)
+        labels.append(scan_labels)
     if progress is not None:
         progress.update(len(paths))
         progress.finish()
@@ -386,11 +405,14 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
 def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int, rng: np.random.Generator,
              lr: float = REFINE_LR, log: Callable[[str], None] = print, progress: Progress | None = None,
              record: Callable[[dict], None] | None = None, activation: str = "gelu",
-             mirror: int = MIRROR_VERSION) -> RefinementHead:
-    """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`."""
+             mirror: int = MIRROR_VERSION, head: torch.nn.Module | None = None,
+             stage: str = "refine") -> torch.nn.Module:
+    """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`:
+    a new RefinementHead, or the untrained `head` given (the vote's, model/vote_training.py)."""
     if progress is not None:
-        progress.start("refine", steps)
-    head = RefinementHead(feats.shape[1], hidden=hidden, mirror=mirror, activation=activation)
+        progress.start(stage, steps)
+    if head is None:
+        head = RefinementHead(feats.shape[1], hidden=hidden, mirror=mirror, activation=activation)
     optimizer = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-4)
     # Cosine decay to a twentieth: long head runs (18,000 steps and more) kept improving with it.
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, max(steps, 1), eta_min=lr * 0.05)
@@ -408,13 +430,14 @@ def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int,
         if progress is not None:
             progress.update(step + 1, loss.item())
         if (step + 1) % 500 == 0:
-            _record({"refine_step": step + 1, "loss": loss.item()}, record, log, progress)
+            _record({f"{stage}_step": step + 1, "loss": loss.item()}, record, log, progress)
     if progress is not None:
         progress.finish()
     return head.eval()
 
 
-def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=("eq5", "nearest_sampled", "refined")) -> dict:
+def evaluate_bundle(bundle: ModelBundle, samples: list[Sample],
+                    rules=("eq5", "nearest_sampled", "refined", "voted")) -> dict:
     """Pooled point metrics per unprojection rule, and the ceiling of perfect cell labels."""
     from model.inference import score_points
     from model.unprojection import unproject_eq5
@@ -426,7 +449,7 @@ def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=("eq5", "n
     for sample in samples:
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         for rule in rules:
-            if rule == "refined" and bundle.refinement is None:
+            if (rule == "refined" and bundle.refinement is None) or (rule == "voted" and bundle.vote is None):
                 continue
             per_rule[rule].append(score_points(bundle, sample.prepared, prob, cell_feats, rule) >= bundle.pipeline.threshold)
         ceiling["eq5"].append(unproject_eq5(sample.prepared.layer_map, sample.cells) >= 0.5)

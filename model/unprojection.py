@@ -5,7 +5,8 @@ Three rules, selectable (the training issue picks the default by measurement):
 - "nearest_sampled": the layer whose sampled range M_i(u, v) is nearest ||p||. A point the map
   sampled itself takes the mean over the layers that sampled it; a point hidden between two
   sampled returns takes the nearer of the two layers around it;
-- "refined": a learned per-point head (model.refinement) on top of the cell probabilities.
+- "refined": a learned per-point head (model.refinement) on top of the cell probabilities;
+- "voted": the refined scores re-judged by the scores around each point in 3D (model.vote).
 All return one value per input point, in input order; points dropped by the projection (zero
 range) get probability 0 (kept as real).
 """
@@ -17,7 +18,7 @@ import numpy as np
 
 from model.projection import LayerMap
 
-UNPROJECTION_RULES = ("eq5", "nearest_sampled", "refined")
+UNPROJECTION_RULES = ("eq5", "nearest_sampled", "refined", "voted")
 
 
 def eq5_layers(ranges: np.ndarray, ref_dists: np.ndarray) -> np.ndarray:

@@ -5,7 +5,8 @@
 # third stage on the same 240 scans with geometric layers and a cosine-decaying rate, the refinement
 # head (mirror features) on 240 scans the network never saw: vpr-cpu-v6, kept as model/weights/v6.pt.
 # Then stage 4 on free-standing reflectors and stage 5 on sector base scenes, the snapshot with the
-# best mean over the validation groups, and the head: vpr-cpu-v9. About 6 h on 2 CPU cores.
+# best mean over the validation groups, and the head: vpr-cpu-v9. Then the neighbourhood vote on 168
+# scans neither the network nor the head saw: vpr-cpu-v10, the default. About 6 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -57,4 +58,11 @@ for f in "$DATA"/partial_bases_train/*.ply; do $VPR synth -o "$DATA/base_train/$
 [ -f "$RUNS/cpu_v9.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$RUNS/net_v9_kept.pt" -o "$RUNS/cpu_v9.pt" \
     --name vpr-cpu-v9 --refine "$DATA/refine" "$DATA/refine2" "$DATA/refine3" "$DATA/rr_refine" \
     --val "$DATA/val" "$DATA/rr_val" --steps 36000 --hidden 64
-PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v9.pt" --val "$DATA/val" "$DATA/rr_val"   # installs it
+# Stage 6: the neighbourhood vote (model/vote.py) on v9's scores of scans no earlier stage used: vpr-cpu-v10.
+$VPR synth -o "$DATA/stack" --kinds $kinds --count 16 --seed 200                # seeds 200-215
+$VPR synth -o "$DATA/rr_stack" --kinds random_reflectors --count 32 --seed 200  # seeds 200-231
+PYTHONPATH=. .venv/bin/python -m bench.partial_bases -o "$DATA/partial_bases_stack" --seeds 900-919
+for f in "$DATA"/partial_bases_stack/*.ply; do $VPR synth -o "$DATA/base_stack/$(basename "$f" .ply)" --base "$f" --count 2 --seed 8000; done
+[ -f "$RUNS/cpu_v10.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_v9.pt" -o "$RUNS/cpu_v10.pt" \
+    --name vpr-cpu-v10 --scans "$DATA/stack" "$DATA/rr_stack" "$DATA"/base_stack/* --val "$DATA/val" "$DATA/rr_val"
+PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v10.pt" --val "$DATA/val" "$DATA/rr_val"   # installs it

@@ -24,7 +24,7 @@ class JobOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     threshold: float | None = Field(None, ge=0.0, le=1.0)
-    rule: Literal["eq5", "nearest_sampled", "refined"] | None = Field(
+    rule: Literal["eq5", "nearest_sampled", "refined", "voted"] | None = Field(
         None, description="unprojection rule (default: the model's own); the threshold follows it")
     origin: list[float] | None = None
     output_format: str = "same"

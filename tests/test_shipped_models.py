@@ -12,10 +12,10 @@ from model.synth import ScannerParams, generate_scan
 WEIGHTS = Path(__file__).resolve().parent.parent / "model" / "weights"
 
 
-@pytest.mark.parametrize("name", ["default.pt", "v6.pt"])
-def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else(name):
+@pytest.mark.parametrize("name, rule", [("default.pt", "voted"), ("v6.pt", "refined")])
+def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else(name, rule):
     bundle = load_bundle(WEIGHTS / name)
-    assert bundle.pipeline.unprojection == "refined" and 0.3 <= bundle.pipeline.threshold <= 0.9
+    assert bundle.pipeline.unprojection == rule and 0.3 <= bundle.pipeline.threshold <= 0.9
     scan = generate_scan("office", 7000, ScannerParams(step_deg=0.4), randomize_scanner=False)
     result = clean_points(scan.points, bundle)
     metrics = point_metrics(scan.labels.astype(bool), result.labels.astype(bool))

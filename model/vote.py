@@ -1,0 +1,159 @@
+"""The neighbourhood vote: a point's score re-judged with the scores of the points around it in 3D.
+
+The refinement head judges each point from the map around its own pixel. Its errors come in
+patches: part of a ghost kept while the rest of it goes, a few points of a real wall behind glass
+removed among many kept. A ghost is a whole copy of a real surface, so the points near a point in
+3D say a lot about it. For every point the vote reads the mean score and the point count of the
+voxel it falls in, on ten grids (VOXEL_SIZES_M, each also shifted by half a voxel so that a point
+near a voxel face still has a grid where it sits inside), beside its own score and range, and a
+small MLP (VoteHead) gives the new score. It is the rule "voted" (model/inference.py): the
+"refined" scores, then this.
+
+Voxels are grouped by hashing their integer coordinates into a table of buckets (np.bincount),
+which is linear in the points: two voxels sharing a bucket mix their means. With tables of a
+fifth of a bucket per point F1 on validation moved by 0.002 (docs/RESULTS.md), so the table grows
+with the scan up to MAX_TABLE_BITS and no exact grouping (a sort per grid) is paid for.
+"""
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import torch
+from torch import nn
+
+# Every grid's voxel is a power-of-two multiple of BASE_VOXEL_M, so a point's cell on any grid
+# is its integer cell on the base grid shifted right: one float floor per point for all ten grids.
+BASE_VOXEL_M = 0.05
+VOXEL_LEVELS = (1, 2, 3, 4, 5)           # voxels of 0.1, 0.2, 0.4, 0.8 and 1.6 m
+VOXEL_SIZES_M = tuple(BASE_VOXEL_M * 2 ** level for level in VOXEL_LEVELS)
+GRID_SHIFTS = (0.0, 0.5)                  # in voxels
+GRIDS = tuple((level, shift) for level in VOXEL_LEVELS for shift in GRID_SHIFTS)
+VOTE_FEATURES = 3 + 2 * len(GRIDS)
+# Points whose own score is below this keep it: far below any threshold validation chooses
+# (0.3-0.5). Gating on the highest voxel mean around a point instead sent 2.5 times as many points
+# through the vote for the same pooled F1 to four decimals (validation and test, docs/RESULTS.md).
+VOTE_GATE = 0.05
+MIN_TABLE_BITS, MAX_TABLE_BITS = 16, 20
+VOTE_CHUNK = 1 << 16          # gated points scored at a time
+# Points counted into the tables at a time. Each chunk's bincounts write every bucket: 256k-point
+# chunks took 2.2 s for the tables of a 10M-point scan, most of it moving tables (docs/PERFORMANCE.md).
+TABLE_CHUNK = 1 << 21
+_HASH = (np.int32(73856093), np.int32(19349663), np.int32(83492791))
+
+
+def table_bits(points: int) -> int:
+    """log2 of each grid's bucket table: about one bucket per two points, within the bounds."""
+    return int(np.clip(np.ceil(np.log2(max(points, 1) / 2)), MIN_TABLE_BITS, MAX_TABLE_BITS))
+
+
+def base_cells(points: np.ndarray) -> np.ndarray:
+    """(N, 3) int32 cells of BASE_VOXEL_M (int32 reaches 100 km from the scanner)."""
+    return np.floor(np.asarray(points, dtype=np.float32) * np.float32(1 / BASE_VOXEL_M)).astype(np.int32)
+
+
+def grid_buckets(cells: np.ndarray, level: int, shift: float, bits: int) -> np.ndarray:
+    """(N,) bucket of each base cell's voxel on the grid of BASE_VOXEL_M * 2**level metres, shifted
+    by `shift` voxels. int32 products wrap around, which a hash does not mind."""
+    grid = cells + np.int32(int(shift * (1 << level))) if shift else cells.copy()
+    grid >>= level                          # an arithmetic shift: floor division, negatives too
+    with np.errstate(over="ignore"):
+        mixed = (grid[:, 0] * _HASH[0]) ^ (grid[:, 1] * _HASH[1]) ^ (grid[:, 2] * _HASH[2])
+    return mixed & np.int32((1 << bits) - 1)
+
+
+class VoxelTables:
+    """Per grid, each bucket's mean score and log point count, over all the points of a scan."""
+
+    def __init__(self, points: np.ndarray, scores: np.ndarray, workers: int = 1):
+        self.points = points
+        self.bits = table_bits(len(points))
+        size = 1 << self.bits
+        # float32 accumulators: exact for counts below 2**24 a bucket, and half the memory.
+        counts = [np.zeros(size, np.float32) for _ in GRIDS]
+        sums = [np.zeros(size, np.float32) for _ in GRIDS]
+        # Points in chunks of TABLE_CHUNK: the base cells and buckets of a 10M-point scan at once
+        # would be 200 MB beside the maps, and each chunk's bincounts write whole tables. The
+        # grids of a chunk are counted side by side (each task adds to its own grid's tables
+        # only): numpy releases the GIL inside the hashing.
+        with ThreadPoolExecutor(workers, thread_name_prefix="vpr-vote") as pool:
+            for start in range(0, len(points), TABLE_CHUNK):
+                cells = base_cells(points[start:start + TABLE_CHUNK])
+                weights = np.asarray(scores[start:start + TABLE_CHUNK], dtype=np.float64)
+
+                def count(g: int) -> None:
+                    level, shift = GRIDS[g]
+                    buckets = grid_buckets(cells, level, shift, self.bits)
+                    counts[g] += np.bincount(buckets, minlength=size)
+                    sums[g] += np.bincount(buckets, weights=weights, minlength=size)
+
+                list(pool.map(count, range(len(GRIDS))))   # list(): re-raises a task's error here
+        for total, count in zip(sums, counts):
+            total /= np.maximum(count, 1)           # in place: sums become means, counts log counts
+            np.log1p(count, out=count)
+            count *= np.float32(0.2)
+        self.means, self.log_counts = sums, counts
+
+    def features(self, rows: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        """(len(rows), VOTE_FEATURES) float32: the rows' logit/4, score, range/50 m, then per grid
+        the voxel's mean score and log count / 5."""
+        points = np.asarray(self.points[rows], dtype=np.float32)
+        own = np.asarray(scores, dtype=np.float32)[rows]
+        clipped = np.clip(own, 1e-4, 1 - 1e-4)
+        feats = np.empty((len(rows), VOTE_FEATURES), dtype=np.float32)
+        feats[:, 0] = np.log(clipped / (1 - clipped)) * 0.25
+        feats[:, 1] = own
+        feats[:, 2] = np.linalg.norm(points, axis=1) * (1 / 50.0)
+        cells = base_cells(points)
+        for g, (level, shift) in enumerate(GRIDS):
+            buckets = grid_buckets(cells, level, shift, self.bits)
+            feats[:, 3 + 2 * g] = self.means[g][buckets]
+            feats[:, 4 + 2 * g] = self.log_counts[g][buckets]
+        return feats
+
+
+def gated(scores: np.ndarray) -> np.ndarray:
+    """Rows the vote judges (the others keep their scores)."""
+    return np.flatnonzero(np.asarray(scores) >= VOTE_GATE)
+
+
+class VoteHead(nn.Module):
+    """A small MLP over VoxelTables.features: per-point logit of being virtual."""
+
+    def __init__(self, in_features: int = VOTE_FEATURES, hidden: int = 32):
+        super().__init__()
+        self.in_features, self.hidden = in_features, hidden
+        self.mlp = nn.Sequential(nn.Linear(in_features, hidden), nn.GELU(),
+                                 nn.Linear(hidden, hidden), nn.GELU(),
+                                 nn.Linear(hidden, 1))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.mlp(features).squeeze(-1)
+
+
+@torch.inference_mode()
+def vote_scores(head: VoteHead, points: np.ndarray, scores: np.ndarray, in_place: bool = False) -> np.ndarray:
+    """The voted score of every point (same order as `points` and `scores`). `in_place`: written
+    over `scores` (float32), which saves a copy of 40 MB at 10M points: each chunk reads its own
+    rows' scores before writing them, and the tables are built before any chunk runs."""
+    if head.in_features != VOTE_FEATURES:
+        raise ValueError(f"the vote head reads {head.in_features} features, this vpr computes {VOTE_FEATURES}")
+    if in_place and scores.dtype != np.float32:
+        raise ValueError("in-place voting needs float32 scores")
+    out = scores if in_place else np.asarray(scores, dtype=np.float32).copy()
+    if len(out) == 0:
+        return out
+    rows = gated(scores)
+    if rows.size == 0:
+        return out
+    workers = max(1, torch.get_num_threads())     # the cores the process owns (model.clean.set_cpu_threads)
+    tables = VoxelTables(points, scores, workers)
+
+    def vote_chunk(start: int) -> None:           # chunks write disjoint rows of `out`
+        chunk = rows[start:start + VOTE_CHUNK]
+        with torch.inference_mode():
+            out[chunk] = torch.sigmoid(head(torch.from_numpy(tables.features(chunk, scores)))).numpy()
+
+    with ThreadPoolExecutor(workers, thread_name_prefix="vpr-vote") as pool:
+        list(pool.map(vote_chunk, range(0, rows.size, VOTE_CHUNK)))
+    return out
