@@ -147,3 +147,6 @@ def test_clean_with_another_unprojection_rule(tmp_path, plumbing_model):
     assert info["rule"] == "eq5" and info["threshold"] == 0.55
     result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--model", plumbing_model, "--rule", "refined")
     assert result.returncode == 2 and "no refinement head" in result.stderr, result.stderr
+    result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--model", plumbing_model, "--rule", "voted",
+                     "--threshold", "0.5")
+    assert result.returncode == 2 and "no vote head" in result.stderr, result.stderr
