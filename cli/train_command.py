@@ -1,6 +1,7 @@
 """`vpr train` (a model from scratch) and `vpr finetune` (adapt a model to a firm's own labelled scans).
 
-Both train the network on cell labels, then the refinement head on point labels, and validate."""
+Both train the network on cell labels, then the refinement head on point labels, optionally the
+neighbourhood vote on the head's scores (--vote), and validate."""
 from __future__ import annotations
 
 import argparse
@@ -45,6 +46,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="scans for the refinement head (default: --train). Scans the network never saw "
                              "are better: on its own training scans the network is over-confident and the "
                              "head learns to trust it")
+    parser.add_argument("--vote", type=Path, nargs="+",
+                        help="scans for the neighbourhood vote, trained after the head on its scores; the "
+                             "model's rule is then voted (default: no vote, rule refined). Scans neither the "
+                             "network nor the head saw: on those the head is better than anywhere else")
+    parser.add_argument("--vote-steps", type=int, default=4000)
     parser.add_argument("-o", "--output", type=Path, required=True, help="model file to write")
     parser.add_argument("--refine-steps", type=int, default=1500)
     parser.add_argument("--refine-hidden", type=int, default=48, help="the refinement head's width")
@@ -115,7 +121,7 @@ def _fit(args, pipeline, network, config, name: str) -> int:
 
     try:
         bundle = fit(train, labelled_files(args.val), refine, pipeline, network, config, checkpoint, name, log,
-                     cache=cache, progress=progress, record=record)
+                     cache=cache, progress=progress, record=record, vote_paths=labelled_files(args.vote))
     finally:
         if json_file is not sys.stdout:
             json_file.close()
@@ -140,7 +146,7 @@ def run_train(args: argparse.Namespace) -> int:
         network.load_state_dict(load_bundle(args.init).network.state_dict())
     pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals, layer_scheme=args.layers)
     config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
-                         refine_activation=args.refine_activation,
+                         refine_activation=args.refine_activation, vote_steps=args.vote_steps,
                          lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every)
     return _fit(args, pipeline, network, config, args.name)
 
@@ -157,6 +163,10 @@ def run_finetune(args: argparse.Namespace) -> int:
     base = load_bundle(args.model)
     base.network.train()
     config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
-                         refine_activation=args.refine_activation,
+                         refine_activation=args.refine_activation, vote_steps=args.vote_steps,
                          lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every)
+    if base.vote is not None and not args.vote and not args.quiet:
+        # The vote learned how the old head's scores relate to labels; the head is trained anew.
+        print(f"note: {base.name}'s neighbourhood vote is not kept (it was trained on the old head's scores); "
+              "give --vote SCANS to train one for the adapted model", file=sys.stderr, flush=True)
     return _fit(args, base.pipeline, base.network, config, args.name or f"{base.name}-finetuned")

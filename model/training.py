@@ -61,6 +61,7 @@ class TrainConfig(BaseModel):
     refine_hidden: int = 48
     refine_activation: Literal["gelu", "relu"] = "gelu"
     refine_mirror: int = MIRROR_VERSION   # the version of the mirror columns the head reads
+    vote_steps: int = 4000                # the neighbourhood vote's (model/vote.py), when it is trained
 
 
 @dataclass
@@ -490,7 +491,7 @@ def calibrate_and_validate(bundle: ModelBundle, val: list[Sample]) -> tuple[floa
 def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path], pipeline: PipelineConfig,
         network: VirtualPointNet, config: TrainConfig, checkpoint: Path, name: str,
         log: Callable[[str], None] = print, cache: MapCache | None = None, progress: Progress | None = None,
-        record: Callable[[dict], None] | None = None) -> ModelBundle:
+        record: Callable[[dict], None] | None = None, vote_paths: list[Path] | None = None) -> ModelBundle:
     """The whole recipe: prepare scans, train the network, then the refinement head, then validate.
 
     With a `cache`, training scans are prepared into it (once: a later run on the same files and
@@ -542,6 +543,14 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
     bundle.metadata = {"train_scans": [p.stem for p in train_paths], "val_scans": [p.stem for p in val_paths],
                        "refine_scans": [p.stem for p in refine_paths], "steps": config.steps,
                        "history": history, "train_config": config.model_dump()}
+    if vote_paths:
+        from model.vote_training import train_vote   # it builds on this module
+
+        log("training the neighbourhood vote")
+        bundle.vote = train_vote(bundle, vote_paths, config.vote_steps, seed=config.seed, loader=loader,
+                                 log=log, progress=progress)
+        bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "voted"})
+        bundle.metadata["vote_scans"] = [p.stem for p in vote_paths]
     if val:
         threshold, best = calibrate_and_validate(bundle, val)
         log(f"threshold {threshold:.2f} (validation F1 {best['f1']:.4f})")

@@ -55,14 +55,20 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     tuned = tmp_path / "tuned.pt"
     result = run_vpr("finetune", "--model", trained, "--train", tmp_path / "room_b.ply", "-o", tuned,
                      "--steps", "2", "--refine-steps", "3", "--quiet", "--no-cache", "--log-json", "-",
+                     "--vote", tmp_path / "room_a.npy", "--vote-steps", "3", "--val", tmp_path / "room_a.npy",
                      cache_home=tmp_path / "xdg")
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
-    assert [json.loads(line)["step"] for line in result.stdout.splitlines()] == [2]
+    entries = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [entry["step"] for entry in entries if "step" in entry] == [2]
+    assert "voted" in entries[-1]["validation"]
     adapted = load_bundle(tuned)
     assert adapted.name == "tiny-finetuned" and adapted.pipeline.height == 64
     assert adapted.pipeline.layer_scheme == "geometric"   # a fine-tuned model keeps its map settings
     assert adapted.metadata["train_scans"] == ["room_b"]
+    # --vote: the neighbourhood vote trained after the head, and the rule that uses it.
+    assert adapted.vote is not None and adapted.pipeline.unprojection == "voted"
+    assert adapted.metadata["vote_scans"] == ["room_a"]
 
 
 def test_scans_without_labels_are_refused(tmp_path):
