@@ -3,8 +3,8 @@
 The refinement head judges each point from the map around its own pixel. Its errors come in
 patches: part of a ghost kept while the rest of it goes, a few points of a real wall behind glass
 removed among many kept. A ghost is a whole copy of a real surface, so the points near a point in
-3D say a lot about it. For every point the vote reads the mean score and the point count of the
-voxel it falls in, on ten grids (VOXEL_SIZES_M, each also shifted by half a voxel so that a point
+3D say a lot about it. For every point with a head score of at least VOTE_GATE the vote reads the
+mean score and the point count of the voxel it falls in (over all the scan's points), on ten grids (VOXEL_SIZES_M, each also shifted by half a voxel so that a point
 near a voxel face still has a grid where it sits inside), beside its own score and range, and a
 small MLP (VoteHead) gives the new score. It is the rule "voted" (model/inference.py): the
 "refined" scores, then this.
@@ -48,7 +48,7 @@ def table_bits(points: int) -> int:
 
 
 def base_cells(points: np.ndarray) -> np.ndarray:
-    """(N, 3) int32 cells of BASE_VOXEL_M (int32 reaches 100 km from the scanner)."""
+    """(N, 3) int32 cells of BASE_VOXEL_M (points are in the sensor's frame, far inside int32's reach)."""
     return np.floor(np.asarray(points, dtype=np.float32) * np.float32(1 / BASE_VOXEL_M)).astype(np.int32)
 
 
