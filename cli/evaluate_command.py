@@ -10,8 +10,9 @@ import numpy as np
 
 from cli.inputs import labelled_files, scan_names
 from model.errors import ScanInputError
+from model.unprojection import UNPROJECTION_RULES
 
-MODEL_METHODS = ("model", "eq5", "nearest_sampled", "refined", "voted", "ceiling_eq5", "ceiling_nearest_sampled")
+MODEL_METHODS = ("model", *UNPROJECTION_RULES, "ceiling_eq5", "ceiling_nearest_sampled")
 BASELINES = ("symmetry", "statistical", "radius")
 
 

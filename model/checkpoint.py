@@ -36,6 +36,13 @@ class ModelBundle:
                 head.eval()
         return self
 
+    def available_rules(self) -> tuple[str, ...]:
+        """The unprojection rules this file's heads allow: the cell rules always, "refined" with a
+        refinement head, "voted" with a vote head too."""
+        needs = {"refined": (self.refinement,), "voted": (self.refinement, self.vote)}
+        return tuple(rule for rule in UNPROJECTION_RULES
+                     if all(head is not None for head in needs.get(rule, ())))
+
     def calibrated_threshold(self, rule: str) -> float | None:
         """The threshold validation chose for `rule`: the model's own for its own rule, else the one
         `scripts/select_default_rule.py` recorded per rule; None when the file records none."""

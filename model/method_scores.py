@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from model.checkpoint import ModelBundle
+from model.unprojection import UNPROJECTION_RULES
 
 
 def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
@@ -14,8 +15,7 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
     from model.baselines.symmetry import symmetry_scores
 
     out: dict[str, np.ndarray] = {}
-    model_methods = [m for m in methods if m in ("model", "eq5", "nearest_sampled", "refined", "voted")
-                     or m.startswith("ceiling_")]
+    model_methods = [m for m in methods if m == "model" or m in UNPROJECTION_RULES or m.startswith("ceiling_")]
     if model_methods:
         from model.inference import predict_cells, score_points
         from model.prepare import prepare

@@ -33,7 +33,8 @@ from model.prepare import PreparedMap, batch_csr, prepare
 from model.progress import Progress
 from model.ray_paths import PathKeys
 from model.refinement import MIRROR_VERSION, MirrorGeometry, RefinementHead, point_features
-from model.unprojection import cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled
+from model.unprojection import (
+    UNPROJECTION_RULES, cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled)
 
 
 class TrainConfig(BaseModel):
@@ -437,8 +438,7 @@ def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int,
     return head.eval()
 
 
-def evaluate_bundle(bundle: ModelBundle, samples: list[Sample],
-                    rules=("eq5", "nearest_sampled", "refined", "voted")) -> dict:
+def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=UNPROJECTION_RULES) -> dict:
     """Pooled point metrics per unprojection rule, and the ceiling of perfect cell labels."""
     from model.inference import score_points
     from model.unprojection import unproject_eq5
@@ -447,11 +447,10 @@ def evaluate_bundle(bundle: ModelBundle, samples: list[Sample],
     labels = np.concatenate([s.labels for s in samples])
     per_rule = {rule: [] for rule in rules}
     ceiling = {"eq5": [], "nearest_sampled": []}
+    runnable = [rule for rule in rules if rule in bundle.available_rules()]
     for sample in samples:
         prob, cell_feats = predict_cells(bundle, sample.prepared)
-        for rule in rules:
-            if (rule == "refined" and bundle.refinement is None) or (rule == "voted" and bundle.vote is None):
-                continue
+        for rule in runnable:
             per_rule[rule].append(score_points(bundle, sample.prepared, prob, cell_feats, rule) >= bundle.pipeline.threshold)
         ceiling["eq5"].append(unproject_eq5(sample.prepared.layer_map, sample.cells) >= 0.5)
         ceiling["nearest_sampled"].append(unproject_nearest_sampled(sample.prepared.layer_map, sample.cells) >= 0.5)

@@ -4,8 +4,9 @@ The refinement head judges each point from the map around its own pixel. Its err
 patches: part of a ghost kept while the rest of it goes, a few points of a real wall behind glass
 removed among many kept. A ghost is a whole copy of a real surface, so the points near a point in
 3D say a lot about it. For every point with a head score of at least VOTE_GATE the vote reads the
-mean score and the point count of the voxel it falls in (over all the scan's points), on ten grids (VOXEL_SIZES_M, each also shifted by half a voxel so that a point
-near a voxel face still has a grid where it sits inside), beside its own score and range, and a
+mean score and the point count of the voxel it falls in (over all the scan's points), on ten
+grids (VOXEL_SIZES_M, each also shifted by half a voxel so that a point near a voxel face still
+has a grid where it sits inside), beside its own score and range, and a
 small MLP (VoteHead) gives the new score. It is the rule "voted" (model/inference.py): the
 "refined" scores, then this.
 
@@ -136,13 +137,9 @@ def vote_scores(head: VoteHead, points: np.ndarray, scores: np.ndarray, in_place
     """The voted score of every point (same order as `points` and `scores`). `in_place`: written
     over `scores` (float32), which saves a copy of 40 MB at 10M points: each chunk reads its own
     rows' scores before writing them, and the tables are built before any chunk runs."""
-    if head.in_features != VOTE_FEATURES:
-        raise ValueError(f"the vote head reads {head.in_features} features, this vpr computes {VOTE_FEATURES}")
     if in_place and scores.dtype != np.float32:
         raise ValueError("in-place voting needs float32 scores")
     out = scores if in_place else np.asarray(scores, dtype=np.float32).copy()
-    if len(out) == 0:
-        return out
     rows = gated(scores)
     if rows.size == 0:
         return out

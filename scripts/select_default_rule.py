@@ -16,7 +16,7 @@ set_cpu_threads()
 b = load_bundle(args.model)
 val = [prepare_sample(path, b.pipeline, b.network.config.path_levels) for path in labelled_files(args.val)]
 choices = {}
-for rule in ("nearest_sampled", "eq5", "refined") + (("voted",) if b.vote is not None else ()):
+for rule in b.available_rules():
     b.pipeline = b.pipeline.model_copy(update={"unprojection": rule})
     choices[rule] = calibrate_threshold(b, val)
     print(rule, choices[rule])
