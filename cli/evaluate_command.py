@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cli.clean_command import parse_origin
 from cli.inputs import labelled_files, scan_names
 from model.errors import ScanInputError
 from model.unprojection import UNPROJECTION_RULES
@@ -29,6 +30,10 @@ def register(subparsers) -> None:
     parser.add_argument("--threshold", type=float, help="default: the model's (0.5)")
     parser.add_argument("--json", type=Path, help="write all figures here")
     parser.add_argument("--pr-curve", type=Path, help="PNG of precision against recall over thresholds")
+    parser.add_argument("--origin", type=parse_origin, default=None, metavar="X,Y,Z",
+                        help="sensor position in the files' frame, for every input without a pose (E57, PTX "
+                             "and PCD scans carry their own; default 0,0,0, with a warning for georeferenced "
+                             "files, whose figures would mean nothing)")
     parser.set_defaults(func=run)
 
 
@@ -39,22 +44,24 @@ def scan_files(inputs: list[Path]) -> list[Path]:
     return files
 
 
-def station_scores(scan, methods: list[str], bundle) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def station_scores(scan, methods: list[str], bundle, origin=None) -> tuple[np.ndarray, dict[str, np.ndarray], list[str]]:
     """Labels and every method's scores of the points some station saw, each station in its own
-    sensor frame (an E57 or PTX with several scans is several projections)."""
+    sensor frame (an E57 or PTX with several scans is several projections; a station without a
+    pose is taken from `origin`), and the warnings of model.clean.station_points."""
     from model.clean import station_points
     from model.method_scores import method_scores
 
-    labels, scores = [], {m: [] for m in methods}
+    labels, scores, warnings = [], {m: [] for m in methods}, []
     for station in scan.station_list():
         if len(station.index) == 0:
             continue
-        local, _ = station_points(scan, station)
+        local, station_warnings = station_points(scan, station, origin)
+        warnings += station_warnings
         station_labels = scan.labels[station.index]
         labels.append(station_labels)
         for method, values in method_scores(local, station_labels, methods, bundle).items():
             scores[method].append(values)
-    return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}
+    return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}, warnings
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,12 +83,17 @@ def run(args: argparse.Namespace) -> int:
 
     per_scan: dict[str, dict] = {m: {} for m in methods}
     pooled_labels, pooled_scores = [], {m: [] for m in methods}
+    warnings: dict[str, list[str]] = {}
     files = scan_files(args.inputs)
     for path, name in zip(files, scan_names(files)):
         scan = read_scan(path)
         if scan.labels is None:
             raise ScanInputError(f"{name}: no label column or property (1 = virtual) to evaluate against")
-        labels, scores = station_scores(scan, methods, bundle)
+        labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin)
+        for warning in scan_warnings:
+            print(f"warning: {name}: {warning}", file=sys.stderr, flush=True)
+        if scan_warnings:
+            warnings[name] = scan_warnings
         pooled_labels.append(labels)
         for method in methods:
             per_scan[method][name] = point_metrics(labels, scores[method] >= threshold)
@@ -91,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
 
     labels = np.concatenate(pooled_labels)
     result = {"threshold": threshold, "model": None if bundle is None else {"name": bundle.name, "sha256": bundle.sha256},
-              "pooled": {}, "per_scan": per_scan, "pr_curve": {}}
+              "pooled": {}, "per_scan": per_scan, "pr_curve": {}, "warnings": warnings}
     for method in methods:
         scores = np.concatenate(pooled_scores[method])
         result["pooled"][method] = point_metrics(labels, scores >= threshold)

@@ -78,14 +78,24 @@ def station_points(scan, station, origin=None) -> tuple[np.ndarray, list[str]]:
         return (points - station.translation) @ station.rotation, warnings
     if origin is not None and np.any(origin):
         return points - np.asarray(origin, dtype=np.float64), warnings
-    if origin is None and len(points):
-        distance = float(np.linalg.norm(points.mean(axis=0)))
-        if distance > FAR_FROM_ORIGIN_M:
+    if origin is None:
+        far = far_from_origin(points)
+        if far:
             label = f"station {station.name!r}" if station.name else "the scan"
-            warnings.append(f"{label}: the points' centroid is {distance / 1000:.1f} km from (0, 0, 0), "
-                            "the assumed sensor origin (a georeferenced file?); give the sensor position "
-                            "with --origin x,y,z")
+            warnings.append(f"{label}: {far}; give the sensor position with --origin x,y,z")
     return points, warnings
+
+
+def far_from_origin(points: np.ndarray) -> str | None:
+    """What is wrong when the points lie so far from (0, 0, 0) that it cannot be their sensor's
+    position (FAR_FROM_ORIGIN_M), else None."""
+    if not len(points):
+        return None
+    distance = float(np.linalg.norm(points.mean(axis=0)))
+    if distance <= FAR_FROM_ORIGIN_M:
+        return None
+    return (f"the points' centroid is {distance / 1000:.1f} km from (0, 0, 0), the assumed sensor origin "
+            "(a georeferenced file?)")
 
 
 def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, threshold: float | None = None,

@@ -74,15 +74,31 @@ class Sample:
 
 
 def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Points and per-point labels (1 = virtual) of a labelled scan: the 3DRN layout (.npy or text,
-    N x 4: x, y, z, label) or a PLY with a label/virtual property."""
+    """Points in their sensor's frame and per-point labels (1 = virtual) of a labelled scan: the
+    3DRN layout (.npy or text, N x 4: x, y, z, label), or any format `vpr evaluate` reads labels
+    from. A file with its sensor's pose (E57, PTX, PCD) is brought into the sensor's frame; the
+    others must be in it already. A training map is projected from the sensor, so a file of several
+    scan positions, or one whose points lie kilometres from (0, 0, 0) (a georeferenced LAS), is
+    refused with what to do: projected from the wrong place it would teach the network nothing."""
+    from model.clean import far_from_origin, station_points
     from model.errors import ScanInputError
     from model.scan_io import read_scan
 
     scan = read_scan(path)
     if scan.labels is None:
         raise ScanInputError(f"{path.name}: no label column or property (1 = virtual) to train on")
-    return scan.points, scan.labels
+    stations = [station for station in scan.station_list() if len(station.index)]
+    if len(stations) != 1:
+        raise ScanInputError(f"{path.name}: {len(stations)} scan positions with points; training takes one "
+                             "scan position a file (write each scan of the file to its own file)")
+    station = stations[0]
+    points, _ = station_points(scan, station)
+    far = None if station.pose_known else far_from_origin(points)
+    if far:
+        raise ScanInputError(f"{path.name}: {far}; training needs the points relative to the scanner: "
+                             "subtract the sensor position from x, y, z, or give a format that carries "
+                             "the pose (E57, PTX, PCD VIEWPOINT)")
+    return points, scan.labels[station.index]
 
 
 @dataclass

@@ -108,3 +108,31 @@ def test_symmetry_baseline_gives_the_same_scores_on_every_run():
     first = symmetry_scores(points)
     o3d.utility.random.seed(12345)   # whatever the global generator did before
     assert np.array_equal(symmetry_scores(points), first)
+
+
+def test_vpr_evaluate_of_a_georeferenced_file_warns_and_takes_the_sensor_position(tmp_path):
+    from model.synth import generate_scan
+
+    scan = generate_scan("office", 1001)   # the shipped model finds its ghosts from the scanner's place
+    sensor = np.array([3000.0, -2000.0, 100.0])
+    local, site = tmp_path / "local.txt", tmp_path / "site.txt"
+    np.savetxt(local, np.column_stack([scan.points, scan.labels]), fmt="%.4f %.4f %.4f %d")
+    np.savetxt(site, np.column_stack([scan.points + sensor, scan.labels]), fmt="%.4f %.4f %.4f %d")
+
+    def evaluate(*extra):
+        out = tmp_path / "eval.json"
+        result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", *map(str, extra), "--json", str(out)],
+                                capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr
+        return result.stderr, json.loads(out.read_text())
+
+    _, reference = evaluate(local)
+    stderr, unplaced = evaluate(site)
+    assert "site.txt" in stderr and "3.6 km from (0, 0, 0)" in stderr and "--origin" in stderr
+    assert any("3.6 km" in warning for warning in unplaced["warnings"]["site.txt"])
+    _, placed = evaluate(site, "--origin", "3000,-2000,100")
+    assert placed["warnings"] == {}
+    expected = reference["pooled"]["model"]["f1"]
+    assert expected > 0.5
+    assert placed["pooled"]["model"]["f1"] == pytest.approx(expected, abs=0.01)
+    assert unplaced["pooled"]["model"]["f1"] < expected - 0.3   # projected from 3.6 km away

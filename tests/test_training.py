@@ -186,3 +186,29 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     assert best["mean_f1"] == np.mean([best["groups"]["a"], best["groups"]["b"]])
     chosen = torch.load(snapshot_dir(checkpoint) / f"step_{kept['step']:06d}.pt", weights_only=True)
     assert all(torch.equal(chosen[k], v) for k, v in load_bundle(out).network.state_dict().items())
+
+
+def test_a_training_file_with_a_sensor_pose_is_read_in_the_sensor_frame(tmp_path):
+    from model.training import load_labelled
+
+    points, labels = mirror_room()
+    sensor = np.array([12.0, -5.0, 2.0])
+    rows = "\n".join(f"{x:.4f} {y:.4f} {z:.4f} {label}" for (x, y, z), label in zip(points + sensor, labels))
+    pcd = tmp_path / "room.pcd"
+    pcd.write_text("VERSION 0.7\nFIELDS x y z label\nSIZE 4 4 4 1\nTYPE F F F U\nCOUNT 1 1 1 1\n"
+                   f"WIDTH {len(points)}\nHEIGHT 1\nVIEWPOINT 12 -5 2 1 0 0 0\nPOINTS {len(points)}\nDATA ascii\n"
+                   + rows + "\n")
+    local, read_labels = load_labelled(pcd)
+    assert np.allclose(local, points, atol=1e-3)   # the map is projected from the scanner, not the file's origin
+    assert np.array_equal(read_labels, labels)
+
+
+def test_a_georeferenced_training_file_is_refused_with_what_to_do(tmp_path):
+    from model.errors import ScanInputError
+    from model.training import load_labelled
+
+    points, labels = mirror_room()
+    path = tmp_path / "site.npy"
+    np.save(path, np.column_stack([points + np.array([3000.0, -2000.0, 100.0]), labels]))
+    with pytest.raises(ScanInputError, match=r"site.npy: the points' centroid is 3.6 km from \(0, 0, 0\).*relative to the scanner"):
+        load_labelled(path)
