@@ -62,7 +62,8 @@ def register(subparsers) -> None:
                              "the threshold follows the rule unless --threshold is given")
     parser.add_argument("--origin", type=parse_origin, default=None,
                         help="sensor position x,y,z in the file's frame, for files without a pose (E57 and "
-                             "PTX scans carry their own; default 0,0,0, with a warning for georeferenced files)")
+                             "PTX scans carry their own; default: the position in INPUT.origin beside the file, "
+                             "else 0,0,0, with a warning for georeferenced files)")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
     parser.add_argument("--report", type=Path, help="JSON report: counts, seconds per stage, model, threshold")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
@@ -116,6 +117,11 @@ def run(args: argparse.Namespace) -> int:
     read_seconds = time.perf_counter() - t0
     stations = scan.station_list()
     say(f"{len(scan):,} points" + (f" in {len(stations)} stations" if len(stations) > 1 else ""))
+    if args.origin is None:
+        from model.scan_io.origin import sidecar_origin
+
+        sidecar = sidecar_origin(args.input)
+        args.origin = None if sidecar is None else tuple(float(v) for v in sidecar)
     result = clean_scan(scan, bundle, args.origin, args.threshold, progress=say)
     for warning in result.warnings:
         say(f"warning: {warning}")

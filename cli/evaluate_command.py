@@ -32,8 +32,9 @@ def register(subparsers) -> None:
     parser.add_argument("--pr-curve", type=Path, help="PNG of precision against recall over thresholds")
     parser.add_argument("--origin", type=parse_origin, default=None, metavar="X,Y,Z",
                         help="sensor position in the files' frame, for every input without a pose (E57, PTX "
-                             "and PCD scans carry their own; default 0,0,0, with a warning for georeferenced "
-                             "files, whose figures would mean nothing)")
+                             "and PCD scans carry their own) and without a FILE.origin beside it giving its own; "
+                             "default 0,0,0, with a warning for georeferenced files, whose figures would mean "
+                             "nothing")
     parser.set_defaults(func=run)
 
 
@@ -67,6 +68,7 @@ def station_scores(scan, methods: list[str], bundle, origin=None) -> tuple[np.nd
 def run(args: argparse.Namespace) -> int:
     from model.evaluation import plot_pr_curves, point_metrics, pr_curve
     from model.scan_io import read_scan
+    from model.scan_io.origin import sidecar_origin
 
     methods = [m.strip() for m in args.method.split(",") if m.strip()]
     unknown = [m for m in methods if m not in MODEL_METHODS + BASELINES]
@@ -89,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         scan = read_scan(path)
         if scan.labels is None:
             raise ScanInputError(f"{name}: no label column or property (1 = virtual) to evaluate against")
-        labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin)
+        origin = sidecar_origin(path)
+        labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin if origin is None else origin)
         for warning in scan_warnings:
             print(f"warning: {name}: {warning}", file=sys.stderr, flush=True)
         if scan_warnings:

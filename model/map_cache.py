@@ -27,6 +27,8 @@ from typing import Callable
 
 import numpy as np
 
+from model.scan_io.origin import sidecar_text
+
 FORMAT = 1
 GB = 1024 ** 3
 DEFAULT_MAX_BYTES = 20 * GB
@@ -73,11 +75,13 @@ def code_digest() -> str:
 
 
 def entry_key(path: Path, pipeline, levels, kind: str) -> str:
-    """The key of one scan's entry: any change to the file, the settings or the code changes it."""
+    """The key of one scan's entry: any change to the file, its SCAN.origin, the settings or the
+    code changes it."""
     stat = Path(path).stat()
     description = {
         "format": FORMAT, "kind": kind, "code": code_digest(),
         "file": {"path": str(Path(path).resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns},
+        "origin": sidecar_text(path),       # where the scanner stood, for files without a pose
         "pipeline": pipeline.model_dump(mode="json", exclude={"threshold", "unprojection"}),
         "levels": [int(level) for level in levels],
     }

@@ -77,12 +77,15 @@ def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Points in their sensor's frame and per-point labels (1 = virtual) of a labelled scan: the
     3DRN layout (.npy or text, N x 4: x, y, z, label), or any format `vpr evaluate` reads labels
     from. A file with its sensor's pose (E57, PTX, PCD) is brought into the sensor's frame; the
-    others must be in it already. A training map is projected from the sensor, so a file of several
-    scan positions, or one whose points lie kilometres from (0, 0, 0) (a georeferenced LAS), is
-    refused with what to do: projected from the wrong place it would teach the network nothing."""
+    others are taken from the position in their SCAN.origin file (model/scan_io/origin.py), else
+    as in it already. A training map is projected from the sensor, so a file of several scan
+    positions, or one whose points lie kilometres from (0, 0, 0) with no position given (a
+    georeferenced LAS), is refused with what to do: projected from the wrong place it would teach
+    the network nothing."""
     from model.clean import far_from_origin, station_points
     from model.errors import ScanInputError
     from model.scan_io import read_scan
+    from model.scan_io.origin import sidecar_origin, sidecar_path
 
     scan = read_scan(path)
     if scan.labels is None:
@@ -92,12 +95,13 @@ def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
         raise ScanInputError(f"{path.name}: {len(stations)} scan positions with points; training takes one "
                              "scan position a file (write each scan of the file to its own file)")
     station = stations[0]
-    points, _ = station_points(scan, station)
-    far = None if station.pose_known else far_from_origin(points)
+    origin = None if station.pose_known else sidecar_origin(path)
+    points, _ = station_points(scan, station, origin)
+    far = None if station.pose_known or origin is not None else far_from_origin(points)
     if far:
         raise ScanInputError(f"{path.name}: {far}; training needs the points relative to the scanner: "
-                             "subtract the sensor position from x, y, z, or give a format that carries "
-                             "the pose (E57, PTX, PCD VIEWPOINT)")
+                             f"write its position x y z into {sidecar_path(path).name} beside it, or give a "
+                             "format that carries the pose (E57, PTX, PCD VIEWPOINT)")
     return points, scan.labels[station.index]
 
 

@@ -59,3 +59,21 @@ def test_evaluate_reads_labels_from_las_classification_and_ply(tmp_path):
     assert result.returncode == 0, result.stderr
     figures = json.loads((tmp_path / "e.json").read_text())
     assert set(figures["per_scan"]["statistical"]) == {"marked.las", "marked.ply"}
+
+
+def test_clean_takes_the_sensor_position_from_the_file_beside_a_georeferenced_las(tmp_path, plumbing_model):
+    import shutil
+
+    scan = tmp_path / "site.las"
+    shutil.copy(REAL / "simple.las", scan)
+    centre = read_scan(scan).points.mean(axis=0)
+    (tmp_path / "site.las.origin").write_text(f"# station position from the registration\n{centre[0]:.3f}, {centre[1]:.3f} {centre[2]:.3f}\n")
+    report = tmp_path / "r.json"
+    result = vpr("clean", scan, "-o", tmp_path / "out.las", "--report", report, "--model", plumbing_model, "-q")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(report.read_text())
+    assert not any("km from (0, 0, 0)" in w for w in info["warnings"])
+    assert np.allclose(info["origin"], centre, atol=1e-3)
+    (tmp_path / "site.las.origin").write_text("north wall\n")
+    result = vpr("clean", scan, "-o", tmp_path / "out2.las", "--model", plumbing_model, "-q")
+    assert result.returncode == 2 and "site.las.origin: expected the sensor position as three numbers" in result.stderr

@@ -135,4 +135,7 @@ def test_vpr_evaluate_of_a_georeferenced_file_warns_and_takes_the_sensor_positio
     expected = reference["pooled"]["model"]["f1"]
     assert expected > 0.5
     assert placed["pooled"]["model"]["f1"] == pytest.approx(expected, abs=0.01)
+    (tmp_path / "site.txt.origin").write_text("3000 -2000 100")   # each file its own station position
+    _, beside = evaluate(site)
+    assert beside["warnings"] == {} and beside["pooled"]["model"]["f1"] == pytest.approx(expected, abs=0.01)
     assert unplaced["pooled"]["model"]["f1"] < expected - 0.3   # projected from 3.6 km away

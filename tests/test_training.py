@@ -210,5 +210,22 @@ def test_a_georeferenced_training_file_is_refused_with_what_to_do(tmp_path):
     points, labels = mirror_room()
     path = tmp_path / "site.npy"
     np.save(path, np.column_stack([points + np.array([3000.0, -2000.0, 100.0]), labels]))
-    with pytest.raises(ScanInputError, match=r"site.npy: the points' centroid is 3.6 km from \(0, 0, 0\).*relative to the scanner"):
+    with pytest.raises(ScanInputError, match=r"site.npy: the points' centroid is 3.6 km from \(0, 0, 0\).*"
+                                             r"relative to the scanner.*site.npy.origin"):
         load_labelled(path)
+    (tmp_path / "site.npy.origin").write_text("3000 -2000 100\n")   # the registration's station position
+    local, read_labels = load_labelled(path)
+    assert np.allclose(local, points, atol=1e-6) and np.array_equal(read_labels, labels)
+
+
+def test_a_changed_origin_file_is_a_new_map_cache_entry(tmp_path):
+    from model.map_cache import entry_key
+
+    points, labels = mirror_room()
+    path = tmp_path / "site.npy"
+    np.save(path, np.column_stack([points, labels]))
+    keys = [entry_key(path, PIPELINE, LEVELS, "sample")]
+    for text in ("1 2 3", "1 2 4"):
+        (tmp_path / "site.npy.origin").write_text(text)
+        keys.append(entry_key(path, PIPELINE, LEVELS, "sample"))
+    assert len(set(keys)) == 3   # a map projected from another place is never read back stale
