@@ -56,7 +56,8 @@ def register(subparsers) -> None:
     parser.add_argument("--key", metavar="KEY", default=os.environ.get("VPR_KEY", DEFAULT_KEY),
                         help="API key (default: $VPR_KEY or the demo key)")
     parser.add_argument("--origin", type=parse_origin, metavar="X,Y,Z",
-                        help="sensor position in the file's frame (default: the service's, 0,0,0)")
+                        help="sensor position in the file's frame (default: the position in SCAN.origin beside "
+                             "the file, as vpr clean reads it; else the service's, 0,0,0)")
     parser.add_argument("--threshold", type=parse_threshold, metavar="T",
                         help="probability at or above which a point is removed (default: the model's)")
     parser.add_argument("--webhook", metavar="URL", help="URL the service POSTs the finished job to")
@@ -68,10 +69,20 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.scan.is_file():
         return fail(f"{args.scan}: no such file")
+    origin = args.origin
+    if origin is None:
+        from model.errors import ScanInputError
+        from model.scan_io.origin import sidecar_origin
+
+        try:
+            sidecar = sidecar_origin(args.scan)
+        except ScanInputError as error:
+            return fail(str(error))
+        origin = None if sidecar is None else tuple(float(v) for v in sidecar)
     job_id = None
     try:
         with ApiClient(args.url, args.key) as api:
-            scan = api.upload(args.scan, args.origin)
+            scan = api.upload(args.scan, origin)
             options = {"threshold": args.threshold} if args.threshold is not None else {}
             job = api.create_job(scan["id"], options, args.webhook)
             job_id = job["id"]

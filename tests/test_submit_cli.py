@@ -189,6 +189,17 @@ def test_upload_job_wait_and_downloads(api, scan, tmp_path, capsys):
     assert "running infer 50%" in captured.err and "succeeded" in captured.err
 
 
+def test_the_sensor_position_beside_the_file_is_uploaded_with_it(api, scan, capsys):
+    (scan.parent / "room.npy.origin").write_text("4 5 6\n")
+    assert submit(scan, url=api.url) == 0, capsys.readouterr().err
+    assert submit(scan, "--origin", "1,2,3", url=api.url) == 0     # the command line wins
+    assert [upload["origin"] for upload in api.uploads] == ["4.0,5.0,6.0", "1.0,2.0,3.0"]
+    (scan.parent / "room.npy.origin").write_text("somewhere\n")
+    assert submit(scan, url=api.url) != 0
+    assert "room.npy.origin: expected the sensor position" in capsys.readouterr().err
+    assert len(api.uploads) == 2                                   # nothing sent
+
+
 def test_without_wait_prints_the_job_id(api, scan, capsys):
     assert submit(scan, url=api.url) == 0
     assert capsys.readouterr().out.strip() == "job-0"
