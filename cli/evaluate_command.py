@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from model.evaluation import plot_pr_curves, point_metrics, pr_curve
     from model.scan_io import read_scan
     from model.scan_io.origin import sidecar_origin
+    from model.scan_io.scan import missing_labels_message
 
     methods = [m.strip() for m in args.method.split(",") if m.strip()]
     unknown = [m for m in methods if m not in MODEL_METHODS + BASELINES]
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     for path, name in zip(files, scan_names(files)):
         scan = read_scan(path)
         if scan.labels is None:
-            raise ScanInputError(f"{name}: no label column or property (1 = virtual) to evaluate against")
+            raise ScanInputError(missing_labels_message(name, scan, "evaluate against"))
         origin = sidecar_origin(path)
         labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin if origin is None else origin)
         for warning in scan_warnings:

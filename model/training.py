@@ -86,10 +86,11 @@ def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
     from model.errors import ScanInputError
     from model.scan_io import read_scan
     from model.scan_io.origin import sidecar_origin, sidecar_path
+    from model.scan_io.scan import missing_labels_message
 
     scan = read_scan(path)
     if scan.labels is None:
-        raise ScanInputError(f"{path.name}: no label column or property (1 = virtual) to train on")
+        raise ScanInputError(missing_labels_message(path.name, scan, "train on"))
     stations = [station for station in scan.station_list() if len(station.index)]
     if len(stations) != 1:
         raise ScanInputError(f"{path.name}: {len(stations)} scan positions with points; training takes one "

@@ -74,3 +74,18 @@ def test_missing_file_and_directory(tmp_path):
     (tmp_path / "e.npy").write_bytes(b"")
     with pytest.raises(ScanInputError, match="empty"):
         read_scan(tmp_path / "e.npy")
+
+
+def test_a_fourth_column_that_is_not_0_1_is_no_label_and_the_error_says_why(tmp_path):
+    from model.training import load_labelled
+
+    points = np.random.default_rng(0).uniform(-5, 5, (50, 3))
+    column = np.zeros(50)
+    column[:3] = [2, 7, 2]                       # class ids or intensities, not the 3DRN label
+    np.save(tmp_path / "ids.npy", np.column_stack([points, column]))
+    np.savetxt(tmp_path / "ids.txt", np.column_stack([points, column]), fmt="%.4f")
+    for name in ("ids.npy", "ids.txt"):
+        assert read_scan(tmp_path / name).labels is None
+        with pytest.raises(ScanInputError, match=rf"{name}: no label column .* its 4th column is not a 0/1 label: "
+                                                 r"3 of 50 values are neither 0 nor 1 \(2, 7\)"):
+            load_labelled(tmp_path / name)

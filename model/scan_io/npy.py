@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from model.errors import ScanInputError
-from model.scan_io.scan import Scan
+from model.scan_io.scan import Scan, label_column
 
 
 def read_npy(path: Path) -> Scan:
@@ -19,12 +19,9 @@ def read_npy(path: Path) -> Scan:
     if not np.issubdtype(array.dtype, np.number):
         raise ScanInputError(f"{path.name}: expected numbers, got dtype {array.dtype}")
     array = np.asarray(array)
-    labels = None
-    if array.shape[1] == 4:
-        column = array[:, 3]
-        if np.all((column == 0) | (column == 1)):
-            labels = column.astype(np.uint8)
-    return Scan(points=array[:, :3].astype(np.float64), format="npy", source=array, labels=labels)
+    labels, note = label_column(array[:, 3]) if array.shape[1] == 4 else (None, None)
+    return Scan(points=array[:, :3].astype(np.float64), format="npy", source=array, labels=labels,
+                info={"labels_note": note} if note else {})
 
 
 def write_npy(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:

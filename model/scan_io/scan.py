@@ -35,3 +35,22 @@ class Scan:
         if self.stations:
             return self.stations
         return [Station(index=np.arange(len(self), dtype=np.int64))]
+
+
+def label_column(values: np.ndarray) -> tuple[np.ndarray | None, str | None]:
+    """A 3DRN 4th column as labels (uint8, 1 = virtual) where every value is 0 or 1, else None and
+    why not: a column of other values (intensity, class ids) is never guessed into labels."""
+    values = np.asarray(values, dtype=np.float64)
+    binary = (values == 0) | (values == 1)
+    if binary.all():
+        return values.astype(np.uint8), None
+    others = np.unique(values[~binary])
+    shown = ", ".join(f"{v:g}" for v in others[:3]) + (", ..." if others.size > 3 else "")
+    return None, (f"its 4th column is not a 0/1 label: {int((~binary).sum()):,} of {values.size:,} values are "
+                  f"neither 0 nor 1 ({shown})")
+
+
+def missing_labels_message(name: str, scan: Scan, purpose: str) -> str:
+    """What to say when a scan has no labels to `purpose` (\"train on\", \"evaluate against\")."""
+    note = scan.info.get("labels_note")
+    return f"{name}: no label column or property (1 = virtual) to {purpose}" + (f"; {note}" if note else "")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from model.errors import ScanInputError
-from model.scan_io.scan import Scan
+from model.scan_io.scan import Scan, label_column
 
 _SPLIT = re.compile(r"[,\s;]+")
 
@@ -35,14 +35,14 @@ def read_text(path: Path) -> Scan:
         header_row, data_rows = data_rows[0], data_rows[1:]
     if not data_rows:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    xyz, labels = _parse_columns([lines[i] for i in data_rows], path.name, data_rows)
+    xyz, (labels, note) = _parse_columns([lines[i] for i in data_rows], path.name, data_rows)
     if header_row is not None:  # a column named label/virtual (a --mark output) is the ground truth
         names = [n.lower() for n in _SPLIT.split(lines[header_row].strip())]
         column = next((k for k, n in enumerate(names) if n in ("label", "virtual")), None)
         if column is not None and column >= 3:
             values = np.array([float(_SPLIT.split(lines[i].strip())[column]) for i in data_rows])
-            labels = (values > 0).astype(np.uint8)
-    return Scan(points=xyz, format="text", labels=labels,
+            labels, note = (values > 0).astype(np.uint8), None
+    return Scan(points=xyz, format="text", labels=labels, info={"labels_note": note} if note else {},
                 source={"lines": lines, "data_rows": np.asarray(data_rows), "header_row": header_row})
 
 
@@ -55,10 +55,7 @@ def _parse_columns(rows: list[str], name: str, line_numbers: list[int]):
     try:
         table = np.loadtxt(io.StringIO("\n".join(rows)), delimiter=delimiter, dtype=np.float64, ndmin=2)
         if table.shape[1] >= 3:
-            labels = table[:, 3] if table.shape[1] == 4 else None
-            if labels is not None and not np.all((labels == 0) | (labels == 1)):
-                labels = None
-            return table[:, :3].copy(), None if labels is None else labels.astype(np.uint8)
+            return table[:, :3].copy(), label_column(table[:, 3]) if table.shape[1] == 4 else (None, None)
     except ValueError:
         pass
     fields = [_SPLIT.split(row.strip()) for row in rows]
@@ -72,15 +69,16 @@ def _parse_columns(rows: list[str], name: str, line_numbers: list[int]):
     return xyz, _label_column(fields)
 
 
-def _label_column(fields: list[list[str]]) -> np.ndarray | None:
-    """The 3DRN text layout's 4th column, x y z label, where every row has exactly 0 or 1 there."""
+def _label_column(fields: list[list[str]]) -> tuple[np.ndarray | None, str | None]:
+    """The 3DRN text layout's 4th column, x y z label, where every row has exactly 0 or 1 there
+    (model.scan_io.scan.label_column), and why not where it has other values."""
     if any(len(f) != 4 for f in fields):
-        return None
+        return None, None
     try:
         column = np.array([f[3] for f in fields], dtype=np.float64)
     except ValueError:
-        return None
-    return column.astype(np.uint8) if np.all((column == 0) | (column == 1)) else None
+        return None, None
+    return label_column(column)
 
 
 def _delimiter(line: str) -> str:
