@@ -82,7 +82,8 @@ def station_points(scan, station, origin=None) -> tuple[np.ndarray, list[str]]:
         far = far_from_origin(points)
         if far:
             label = f"station {station.name!r}" if station.name else "the scan"
-            warnings.append(f"{label}: {far}; give the sensor position with --origin x,y,z")
+            warnings.append(f"{label}: {far}; give the sensor position: --origin x,y,z or a SCAN.origin file "
+                            "beside it on the command line, the `origin` field of an upload or job in the service")
     return points, warnings
 
 
