@@ -73,6 +73,26 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     raise ValueError(f"unknown unprojection rule {rule!r}")
 
 
+def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
+                   rules: list[str | None]) -> dict[str | None, np.ndarray]:
+    """score_points for each of `rules` on one map (None: the bundle's own rule), keyed as given.
+    Where both "refined" and "voted" are asked for, the refinement head, most of their cost, runs
+    once: the vote re-judges a copy of its scores (validation and `vpr evaluate` score both)."""
+    wanted = {rule: rule or bundle.pipeline.unprojection for rule in rules}
+    share = ({"refined", "voted"} <= set(wanted.values()) and bundle.refinement is not None
+             and bundle.vote is not None)
+    refined = refined_sorted_scores(bundle, prepared, prob, cell_feats) if share else None
+    out = {}
+    for key, rule in wanted.items():
+        if refined is not None and rule == "refined":
+            out[key] = scatter_to_input(prepared.layer_map, refined)
+        elif refined is not None and rule == "voted":
+            out[key] = scatter_to_input(prepared.layer_map, vote_scores(bundle.vote, prepared.points, refined))
+        else:
+            out[key] = score_points(bundle, prepared, prob, cell_feats, rule)
+    return out
+
+
 def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
                           cell_feats: np.ndarray) -> np.ndarray:
     """The refinement head's score of every kept point, in the map's sorted order."""

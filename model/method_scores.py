@@ -17,21 +17,21 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
     out: dict[str, np.ndarray] = {}
     model_methods = [m for m in methods if m == "model" or m in UNPROJECTION_RULES or m.startswith("ceiling_")]
     if model_methods:
-        from model.inference import predict_cells, score_points
+        from model.inference import predict_cells, scores_by_rule
         from model.prepare import prepare
         from model.unprojection import cell_labels_from_points, unproject_eq5, unproject_nearest_sampled
 
         prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
-        prob, cell_feats = None, None
         for method in model_methods:
             if method.startswith("ceiling_"):
                 cells = cell_labels_from_points(prepared.layer_map, labels)
                 rule = unproject_eq5 if method == "ceiling_eq5" else unproject_nearest_sampled
                 out[method] = rule(prepared.layer_map, cells)
-                continue
-            if prob is None:
-                prob, cell_feats = predict_cells(bundle, prepared)
-            out[method] = score_points(bundle, prepared, prob, cell_feats, None if method == "model" else method)
+        rules = [m for m in model_methods if not m.startswith("ceiling_")]
+        if rules:
+            prob, cell_feats = predict_cells(bundle, prepared)
+            scores = scores_by_rule(bundle, prepared, prob, cell_feats, [None if m == "model" else m for m in rules])
+            out.update({m: scores[None if m == "model" else m] for m in rules})
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}
     for method in methods:
         if method in baselines:

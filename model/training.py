@@ -461,7 +461,7 @@ def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int,
 
 def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=UNPROJECTION_RULES) -> dict:
     """Pooled point metrics per unprojection rule, and the ceiling of perfect cell labels."""
-    from model.inference import score_points
+    from model.inference import scores_by_rule
     from model.unprojection import unproject_eq5
 
     results = {}
@@ -471,8 +471,8 @@ def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=UNPROJECTI
     runnable = [rule for rule in rules if rule in bundle.available_rules()]
     for sample in samples:
         prob, cell_feats = predict_cells(bundle, sample.prepared)
-        for rule in runnable:
-            per_rule[rule].append(score_points(bundle, sample.prepared, prob, cell_feats, rule) >= bundle.pipeline.threshold)
+        for rule, scores in scores_by_rule(bundle, sample.prepared, prob, cell_feats, runnable).items():
+            per_rule[rule].append(scores >= bundle.pipeline.threshold)
         ceiling["eq5"].append(unproject_eq5(sample.prepared.layer_map, sample.cells) >= 0.5)
         ceiling["nearest_sampled"].append(unproject_nearest_sampled(sample.prepared.layer_map, sample.cells) >= 0.5)
     for rule, predicted in per_rule.items():

@@ -143,3 +143,22 @@ def test_the_voted_rule_votes_on_the_refined_scores_of_the_points_in_input_order
     assert voted.shape == (len(points),) and not np.allclose(voted, refined)
     # The vote's features do not depend on the points' order: in input order it gives the same.
     np.testing.assert_allclose(voted, vote_scores(bundle.vote, points, refined), atol=1e-6)
+
+
+def test_scoring_several_rules_at_once_gives_what_each_rule_gives_alone():
+    from model import inference
+    from model.prepare import prepare
+    from tests.conftest import mirror_room
+    from tests.test_inference import plumbing_bundle
+
+    bundle = plumbing_bundle()
+    torch.manual_seed(2)
+    bundle.vote = VoteHead().eval()            # untrained: the sharing is under test, not the labels
+    bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "voted"})
+    points, _ = mirror_room()
+    prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+    prob, cell_feats = inference.predict_cells(bundle, prepared)
+    together = inference.scores_by_rule(bundle, prepared, prob, cell_feats, [None, "refined", "voted", "eq5"])
+    for rule in ("refined", "voted", "eq5"):
+        np.testing.assert_array_equal(together[rule], inference.score_points(bundle, prepared, prob, cell_feats, rule))
+    np.testing.assert_array_equal(together[None], together["voted"])   # None: the bundle's own rule
