@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     from model.checkpoint import load_bundle
     from model.clean import clean_scan, set_cpu_threads
     from model.scan_io import read_scan, resolve_output_format, write_scan
+    from model.scan_io.origin import sidecar_origin
 
     set_cpu_threads()
     bundle = load_bundle(args.model)
@@ -117,12 +118,8 @@ def run(args: argparse.Namespace) -> int:
     read_seconds = time.perf_counter() - t0
     stations = scan.station_list()
     say(f"{len(scan):,} points" + (f" in {len(stations)} stations" if len(stations) > 1 else ""))
-    if args.origin is None:
-        from model.scan_io.origin import sidecar_origin
-
-        sidecar = sidecar_origin(args.input)
-        args.origin = None if sidecar is None else tuple(float(v) for v in sidecar)
-    result = clean_scan(scan, bundle, args.origin, args.threshold, progress=say)
+    origin = args.origin if args.origin is not None else sidecar_origin(args.input)
+    result = clean_scan(scan, bundle, origin, args.threshold, progress=say)
     for warning in result.warnings:
         say(f"warning: {warning}")
     say(f"writing {args.output.name}")
@@ -147,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
             "points_in": len(scan), "points_removed": result.removed,
             "points_out": len(scan) if args.mark else len(scan) - result.removed,
             "points_at_origin_kept": result.dropped_zero_range,
-            "threshold": result.threshold, "rule": bundle.pipeline.unprojection, "origin": None if args.origin is None else list(args.origin),
+            "threshold": result.threshold, "rule": bundle.pipeline.unprojection, "origin": None if origin is None else list(origin),
             "stations": result.stations,
             "warnings": list(scan.info.get("warnings", [])),
             "model": {"name": bundle.name, "sha256": bundle.sha256},

@@ -75,10 +75,9 @@ def run(args: argparse.Namespace) -> int:
         from model.scan_io.origin import sidecar_origin
 
         try:
-            sidecar = sidecar_origin(args.scan)
+            origin = sidecar_origin(args.scan)
         except ScanInputError as error:
             return fail(str(error))
-        origin = None if sidecar is None else tuple(float(v) for v in sidecar)
     job_id = None
     try:
         with ApiClient(args.url, args.key) as api:

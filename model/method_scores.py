@@ -27,11 +27,12 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
                 cells = cell_labels_from_points(prepared.layer_map, labels)
                 rule = unproject_eq5 if method == "ceiling_eq5" else unproject_nearest_sampled
                 out[method] = rule(prepared.layer_map, cells)
-        rules = [m for m in model_methods if not m.startswith("ceiling_")]
+        # "model" is the bundle's own rule (None to scores_by_rule).
+        rules = {m: None if m == "model" else m for m in model_methods if not m.startswith("ceiling_")}
         if rules:
             prob, cell_feats = predict_cells(bundle, prepared)
-            scores = scores_by_rule(bundle, prepared, prob, cell_feats, [None if m == "model" else m for m in rules])
-            out.update({m: scores[None if m == "model" else m] for m in rules})
+            scores = scores_by_rule(bundle, prepared, prob, cell_feats, list(rules.values()))
+            out.update({method: scores[rule] for method, rule in rules.items()})
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}
     for method in methods:
         if method in baselines:

@@ -27,8 +27,8 @@ def sidecar_text(scan_path: Path) -> str | None:
     return path.read_text(encoding="utf-8", errors="replace") if path.is_file() else None
 
 
-def sidecar_origin(scan_path: Path) -> np.ndarray | None:
-    """The sensor position in SCAN.origin, or None where there is no such file."""
+def sidecar_origin(scan_path: Path) -> tuple[float, float, float] | None:
+    """The sensor position in SCAN.origin (as `--origin` gives it), or None where there is no such file."""
     text = sidecar_text(scan_path)
     if text is None:
         return None
@@ -41,4 +41,4 @@ def sidecar_origin(scan_path: Path) -> np.ndarray | None:
     if values.size != 3 or not np.isfinite(values).all():
         raise ScanInputError(f"{sidecar_path(scan_path).name}: expected the sensor position as three numbers "
                              f"x y z, got {text.strip()[:80]!r}")
-    return values
+    return tuple(float(v) for v in values)  # type: ignore[return-value]
