@@ -4,7 +4,8 @@
 
 The scan (../shared/fixtures/real/pumpAVisualReferenceImage.e57, 155,201 points, identity pose)
 has no ground truth: this reports counts and draws the scan in ERP (azimuth x elevation) with the
-points the model removes in red, so a person can judge them.
+points the model removes in red, so a person can judge them. The model reads the scan's intensity
+as `vpr clean` does (where it has an intensity vote); the count by geometry alone is reported beside.
 """
 from __future__ import annotations
 
@@ -70,13 +71,15 @@ def main() -> None:
     set_cpu_threads()
     bundle = load_bundle(args.model)
     points, origin, intensity = read_e57_scan(args.scan)
-    result = clean_points(points, bundle, origin)
+    result = clean_points(points, bundle, origin, intensity=intensity)
+    geometry_only = clean_points(points, bundle, origin)
     args.out.mkdir(parents=True, exist_ok=True)
     picture = args.out / f"{args.scan.stem}_removed.png"
     draw(points - origin, result.labels, intensity, picture, bundle.name)
     summary = {"scan": args.scan.name, "points": len(points), "removed": result.removed,
                "removed_share": result.removed / len(points), "max_range_m": float(np.linalg.norm(points - origin, axis=1).max()),
                "model": bundle.name, "sha256": bundle.sha256, "threshold": result.threshold,
+               "intensity_used": result.intensity_used, "removed_by_geometry_alone": geometry_only.removed,
                "seconds": result.seconds, "picture": str(picture)}
     (args.out / f"{args.scan.stem}_removed.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))

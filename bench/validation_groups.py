@@ -8,7 +8,8 @@ reflectors on our layouts (data/rr_val, 500-503), and geometry no layout has: re
 synthetic scans cut to a sector and used as point-cloud base scenes with random reflectors
 (data/base_val/*, bench.partial_bases seeds 600-605, two scans each from seed 5000). Pooled over
 all scans, the group with the most ghosts would decide; the mean weighs each the same. Each model
-is scored with its own rule and threshold.
+is scored with its own rule and threshold, and reads the scans' intensity where it has an
+intensity vote (as `vpr clean` does); `--no-intensity` scores it by geometry alone.
 """
 from __future__ import annotations
 
@@ -23,20 +24,25 @@ from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
 from model.evaluation import point_metrics
 from model.inference import predict_cells, score_points
-from model.training import SampleLoader
+from model.intensity import sorted_rank
+from model.training import SampleLoader, load_labelled_intensity
 
-def group_figures(model: Path, groups: list[tuple[str, list[Path]]]) -> dict:
+
+def group_figures(model: Path, groups: list[tuple[str, list[Path]]], intensity: bool = True) -> dict:
     bundle = load_bundle(model).eval()
     loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
+    intensity = intensity and bundle.vote_intensity is not None
     figures = {"model": bundle.name, "rule": bundle.pipeline.unprojection, "threshold": bundle.pipeline.threshold,
-               "groups": {}}
+               "intensity": intensity, "groups": {}}
     for name, paths in groups:
         labels, removed = [], []
         for path in paths:
             sample = loader.load(path)
             prob, cell_feats = predict_cells(bundle, sample.prepared)
             labels.append(sample.labels)
-            removed.append(score_points(bundle, sample.prepared, prob, cell_feats) >= bundle.pipeline.threshold)
+            rank = (sorted_rank(sample.prepared.layer_map, sample.prepared.points, load_labelled_intensity(path))
+                    if intensity else None)
+            removed.append(score_points(bundle, sample.prepared, prob, cell_feats, rank=rank) >= bundle.pipeline.threshold)
         figures["groups"][name] = {"scans": len(paths), **point_metrics(np.concatenate(labels), np.concatenate(removed))}
     figures["mean_f1"] = float(np.mean([g["f1"] for g in figures["groups"].values()]))
     return figures
@@ -47,6 +53,7 @@ def main() -> None:
     parser.add_argument("models", type=Path, nargs="+")
     parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_VALIDATION_GROUPS)})")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--no-intensity", action="store_true", help="geometry alone, for models with an intensity vote")
     args = parser.parse_args()
     set_cpu_threads()
     groups = [validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS)]
@@ -54,10 +61,10 @@ def main() -> None:
     print("| model | rule, threshold | " + " | ".join(name for name, _ in groups) + " | mean |")
     print("|---|---|" + "---|" * (len(groups) + 1))
     for model in args.models:
-        figures = group_figures(model, groups)
+        figures = group_figures(model, groups, not args.no_intensity)
         results.append({"file": str(model), **figures})
         cells = " | ".join(f"{g['f1']:.3f} (P {g['precision']:.3f})" for g in figures["groups"].values())
-        print(f"| {figures['model']} | {figures['rule']}, {figures['threshold']} | {cells} | {figures['mean_f1']:.3f} |",
+        print(f"| {figures['model']}{' (intensity)' if figures['intensity'] else ''} | {figures['rule']}, {figures['threshold']} | {cells} | {figures['mean_f1']:.3f} |",
               flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))

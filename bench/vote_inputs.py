@@ -143,8 +143,10 @@ def scan_rows(bundle, loader, path: Path, rng: np.random.Generator | None) -> di
     return groups
 
 
-def all_rows(bundle, loader, paths: list[Path], rng) -> dict[str, np.ndarray]:
-    scans = [scan_rows(bundle, loader, path, rng) for path in paths]
+def all_rows(bundle, loader, paths: list[Path], rng, rows_of=None) -> dict[str, np.ndarray]:
+    """Every scan's rows (`rows_of`: this module's scan_rows unless given), concatenated."""
+    rows_of = rows_of or scan_rows
+    scans = [rows_of(bundle, loader, path, rng) for path in paths]
     return {key: np.concatenate([scan[key] for scan in scans]) for key in scans[0]}
 
 
@@ -178,6 +180,28 @@ def vote_of(head: VoteHead, rows: dict[str, np.ndarray], pick) -> np.ndarray:
         return torch.sigmoid(head(torch.from_numpy(np.concatenate(pick(rows), axis=1).astype(np.float32)))).numpy()
 
 
+def score_variants(variants: dict, train: dict, val: dict, held_out: dict, after_draws) -> dict:
+    """Each variant's vote trained as the shipped one is (`after_draws`: the state of the draws'
+    generator, which train_vote's batches continue), its best validation threshold, and each
+    held-out set's figures at it; one line printed a variant."""
+    target = torch.from_numpy(np.column_stack([train["label"], train["weight"]]).astype(np.float32))
+    left_out = int(val["virtual_left_out"].sum())
+    results = {}
+    for name, pick in variants.items():
+        feats = torch.from_numpy(np.concatenate(pick(train), axis=1).astype(np.float32))
+        torch.manual_seed(0)
+        batches = np.random.default_rng()
+        batches.bit_generator.state = after_draws
+        head = fit_head(feats, target, VOTE_HIDDEN, VOTE_STEPS, batches, lr=VOTE_LR,
+                        log=lambda _: None, head=VoteHead(feats.shape[1], VOTE_HIDDEN), stage="vote")
+        r = results[name] = {"inputs": int(feats.shape[1]), **pooled_f1(val["label"], vote_of(head, val, pick), left_out)}
+        r["held_out"] = {set_name: pooled_f1(rows["label"], vote_of(head, rows, pick), int(rows["virtual_left_out"].sum()),
+                                             [r["threshold"]]) for set_name, rows in held_out.items()}
+        print(f"{name:<32}{r['inputs']:>7}{r['f1']:>8.4f}{r['precision']:>8.4f}{r['recall']:>8.4f}{r['threshold']:>6.2f}  "
+              + "  ".join(f"{m['f1']:.4f}/{m['precision']:.3f}" for m in r["held_out"].values()), flush=True)
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--model", type=Path, default=Path("model/weights/default.pt"))
@@ -201,18 +225,7 @@ def main() -> None:
         set_name: pooled_f1(rows["label"], rows["shipped"][:, 1], int(rows["virtual_left_out"].sum()),
                             [results["head alone"]["threshold"]]) for set_name, rows in held_out.items()}
     print(f"{'vote inputs':<32}{'inputs':>7}{'F1':>8}{'P':>8}{'R':>8}{'thr':>6}  " + "  ".join(held_out))
-    for name, pick in VARIANTS.items():
-        feats = torch.from_numpy(np.concatenate(pick(train), axis=1).astype(np.float32))
-        torch.manual_seed(0)
-        batches = np.random.default_rng()
-        batches.bit_generator.state = after_draws
-        head = fit_head(feats, target, VOTE_HIDDEN, VOTE_STEPS, batches, lr=VOTE_LR,
-                        log=lambda _: None, head=VoteHead(feats.shape[1], VOTE_HIDDEN), stage="vote")
-        r = results[name] = {"inputs": int(feats.shape[1]), **pooled_f1(val["label"], vote_of(head, val, pick), left_out)}
-        r["held_out"] = {set_name: pooled_f1(rows["label"], vote_of(head, rows, pick), int(rows["virtual_left_out"].sum()),
-                                             [r["threshold"]]) for set_name, rows in held_out.items()}
-        print(f"{name:<32}{r['inputs']:>7}{r['f1']:>8.4f}{r['precision']:>8.4f}{r['recall']:>8.4f}{r['threshold']:>6.2f}  "
-              + "  ".join(f"{m['f1']:.4f}" for m in r["held_out"].values()), flush=True)
+    results.update(score_variants(VARIANTS, train, val, held_out, after_draws))
     r = results["head alone"]
     print(f"{'(the head alone)':<32}{'':>7}{r['f1']:>8.4f}{r['precision']:>8.4f}{r['recall']:>8.4f}{r['threshold']:>6.2f}  "
           + "  ".join(f"{m['f1']:.4f}" for m in r["held_out"].values()))

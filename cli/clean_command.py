@@ -64,6 +64,10 @@ def register(subparsers) -> None:
                         help="sensor position x,y,z in the file's frame, for files without a pose (E57 and "
                              "PTX scans carry their own; default: the position in INPUT.origin beside the file, "
                              "else 0,0,0, with a warning for georeferenced files)")
+    parser.add_argument("--no-intensity", action="store_true",
+                        help="judge by geometry alone, ignoring the scan's intensity (by default a model "
+                             "with an intensity vote reads it where the file has one: its own field, or "
+                             "NAME.intensity.npy beside an .npy)")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
     parser.add_argument("--report", type=Path, help="JSON report: counts, seconds per stage, model, threshold")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
@@ -119,7 +123,9 @@ def run(args: argparse.Namespace) -> int:
     stations = scan.station_list()
     say(f"{len(scan):,} points" + (f" in {len(stations)} stations" if len(stations) > 1 else ""))
     origin = args.origin if args.origin is not None else sidecar_origin(args.input)
-    result = clean_scan(scan, bundle, origin, args.threshold, progress=say)
+    result = clean_scan(scan, bundle, origin, args.threshold, progress=say, use_intensity=not args.no_intensity)
+    if result.intensity_used:
+        say("the scan's intensity was read (--no-intensity: geometry alone)")
     for warning in result.warnings:
         say(f"warning: {warning}")
     say(f"writing {args.output.name}")
@@ -145,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
             "points_out": len(scan) if args.mark else len(scan) - result.removed,
             "points_at_origin_kept": result.dropped_zero_range,
             "threshold": result.threshold, "rule": bundle.pipeline.unprojection, "origin": None if origin is None else list(origin),
+            "intensity_used": result.intensity_used,
             "stations": result.stations,
             "warnings": list(scan.info.get("warnings", [])),
             "model": {"name": bundle.name, "sha256": bundle.sha256},

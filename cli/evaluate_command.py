@@ -35,6 +35,10 @@ def register(subparsers) -> None:
                              "and PCD scans carry their own) and without a FILE.origin beside it giving its own; "
                              "default 0,0,0, with a warning for georeferenced files, whose figures would mean "
                              "nothing")
+    parser.add_argument("--no-intensity", action="store_true",
+                        help="score the model by geometry alone, ignoring the scans' intensity (by default a "
+                             "model with an intensity vote reads it where a file has one: its own field, or "
+                             "NAME.intensity.npy beside an .npy)")
     parser.set_defaults(func=run)
 
 
@@ -45,10 +49,12 @@ def scan_files(inputs: list[Path]) -> list[Path]:
     return files
 
 
-def station_scores(scan, methods: list[str], bundle, origin=None) -> tuple[np.ndarray, dict[str, np.ndarray], list[str]]:
+def station_scores(scan, methods: list[str], bundle, origin=None,
+                   intensity: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray], list[str]]:
     """Labels and every method's scores of the points some station saw, each station in its own
     sensor frame (an E57 or PTX with several scans is several projections; a station without a
-    pose is taken from `origin`), and the warnings of model.clean.station_points."""
+    pose is taken from `origin`), and the warnings of model.clean.station_points. `intensity`:
+    the file's, for a model with an intensity vote."""
     from model.clean import station_points
     from model.method_scores import method_scores
 
@@ -60,13 +66,16 @@ def station_scores(scan, methods: list[str], bundle, origin=None) -> tuple[np.nd
         warnings += station_warnings
         station_labels = scan.labels[station.index]
         labels.append(station_labels)
-        for method, values in method_scores(local, station_labels, methods, bundle).items():
+        station_intensity = None if intensity is None else intensity[station.index]
+        for method, values in method_scores(local, station_labels, methods, bundle, station_intensity).items():
             scores[method].append(values)
     return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}, warnings
 
 
 def run(args: argparse.Namespace) -> int:
+    from model.clean import file_intensity
     from model.evaluation import plot_pr_curves, point_metrics, pr_curve
+    from model.intensity import usable
     from model.scan_io import read_scan
     from model.scan_io.origin import sidecar_origin
     from model.scan_io.scan import missing_labels_message
@@ -87,13 +96,18 @@ def run(args: argparse.Namespace) -> int:
     per_scan: dict[str, dict] = {m: {} for m in methods}
     pooled_labels, pooled_scores = [], {m: [] for m in methods}
     warnings: dict[str, list[str]] = {}
+    read_intensity: list[str] = []
     files = scan_files(args.inputs)
     for path, name in zip(files, scan_names(files)):
         scan = read_scan(path)
         if scan.labels is None:
             raise ScanInputError(missing_labels_message(name, scan, "evaluate against"))
         origin = sidecar_origin(path)
-        labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin if origin is None else origin)
+        intensity = None if bundle is None or args.no_intensity else file_intensity(scan, bundle)
+        if usable(intensity):
+            read_intensity.append(name)
+        labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin if origin is None else origin,
+                                                       intensity)
         for warning in scan_warnings:
             print(f"warning: {name}: {warning}", file=sys.stderr, flush=True)
         if scan_warnings:
@@ -107,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
 
     labels = np.concatenate(pooled_labels)
     result = {"threshold": threshold, "model": None if bundle is None else {"name": bundle.name, "sha256": bundle.sha256},
-              "pooled": {}, "per_scan": per_scan, "pr_curve": {}, "warnings": warnings}
+              "pooled": {}, "per_scan": per_scan, "pr_curve": {}, "warnings": warnings,
+              "intensity_read": read_intensity}
     for method in methods:
         scores = np.concatenate(pooled_scores[method])
         result["pooled"][method] = point_metrics(labels, scores >= threshold)

@@ -60,6 +60,8 @@ def register(subparsers) -> None:
                              "the file, as vpr clean reads it; else the service's, 0,0,0)")
     parser.add_argument("--threshold", type=parse_threshold, metavar="T",
                         help="probability at or above which a point is removed (default: the model's)")
+    parser.add_argument("--no-intensity", action="store_true",
+                        help="the job judges by geometry alone, ignoring the scan's intensity (job option intensity: false)")
     parser.add_argument("--webhook", metavar="URL", help="URL the service POSTs the finished job to")
     parser.add_argument("--poll", type=float, default=1.0, metavar="SECONDS",
                         help="seconds between status checks (default 1)")
@@ -83,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         with ApiClient(args.url, args.key) as api:
             scan = api.upload(args.scan, origin)
             options = {"threshold": args.threshold} if args.threshold is not None else {}
+            if args.no_intensity:
+                options["intensity"] = False
             job = api.create_job(scan["id"], options, args.webhook)
             job_id = job["id"]
             if not (args.wait or args.out):

@@ -13,7 +13,7 @@ from model.file_hash import file_sha256
 from model.network import NetworkConfig, VirtualPointNet
 from model.refinement import MIRROR_COLUMNS, RefinementHead
 from model.unprojection import UNPROJECTION_RULES
-from model.vote import VOTE_FEATURES, VoteHead
+from model.vote import INTENSITY_FEATURES, VOTE_FEATURES, VoteHead
 
 FORMAT = "vpr-model/1"
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.pt"
@@ -28,10 +28,13 @@ class ModelBundle:
     metadata: dict = field(default_factory=dict)
     sha256: str = ""
     vote: VoteHead | None = None        # the neighbourhood vote (model/vote.py) of the rule "voted"
+    # The vote for scans with intensity: the same inputs and the intensity's (model/vote.py,
+    # IntensityTables); "voted" takes it where the scan's intensity is usable, else `vote`.
+    vote_intensity: VoteHead | None = None
 
     def eval(self) -> "ModelBundle":
         self.network.eval()
-        for head in (self.refinement, self.vote):
+        for head in (self.refinement, self.vote, self.vote_intensity):
             if head is not None:
                 head.eval()
         return self
@@ -86,6 +89,10 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
         # Absent from files before vpr-cpu-v10, which load with no vote head.
         "vote": None if bundle.vote is None else {
             "in_features": bundle.vote.in_features, "hidden": bundle.vote.hidden, "state": bundle.vote.state_dict()},
+        # Absent from files before vpr-cpu-v11.
+        "vote_intensity": None if bundle.vote_intensity is None else {
+            "in_features": bundle.vote_intensity.in_features, "hidden": bundle.vote_intensity.hidden,
+            "state": bundle.vote_intensity.state_dict()},
         "metadata": bundle.metadata,
     }
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -124,13 +131,20 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
                                     hidden=payload["refinement"].get("hidden", 48),   # 48 before it was kept
                                     activation=payload["refinement"].get("activation", "gelu"))
         refinement.load_state_dict(payload["refinement"]["state"])
-    vote = None
-    if payload.get("vote") is not None:
-        if payload["vote"]["in_features"] != VOTE_FEATURES:
-            raise ScanInputError(f"{path}: its vote head reads {payload['vote']['in_features']} features, this vpr "
-                                 f"computes {VOTE_FEATURES}; update vpr")
-        vote = VoteHead(payload["vote"]["in_features"], payload["vote"]["hidden"])
-        vote.load_state_dict(payload["vote"]["state"])
+    vote = _vote_head(path, payload.get("vote"), VOTE_FEATURES, "vote head")
+    vote_intensity = _vote_head(path, payload.get("vote_intensity"), VOTE_FEATURES + INTENSITY_FEATURES,
+                                "intensity vote")
     return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),
-                       sha256=file_sha256(path), vote=vote).eval()
+                       sha256=file_sha256(path), vote=vote, vote_intensity=vote_intensity).eval()
+
+
+def _vote_head(path: Path, saved: dict | None, features: int, what: str) -> VoteHead | None:
+    if saved is None:
+        return None
+    if saved["in_features"] != features:
+        raise ScanInputError(f"{path}: its {what} reads {saved['in_features']} features, this vpr "
+                             f"computes {features}; update vpr")
+    head = VoteHead(saved["in_features"], saved["hidden"])
+    head.load_state_dict(saved["state"])
+    return head

@@ -10,7 +10,8 @@ import numpy as np
 import torch
 
 from model.checkpoint import ModelBundle
-from model.inference import REFINE_GATE, predict_cells, score_points
+from model.inference import REFINE_GATE, predict_cells, reads_intensity, score_points
+from model.intensity import sorted_rank
 from model.prepare import prepare
 from model.projection import check_points
 
@@ -24,6 +25,7 @@ class CleanResult:
     seconds: dict = field(default_factory=dict)
     stations: list[dict] = field(default_factory=list)   # per station: name, points, removed, seconds
     warnings: list[str] = field(default_factory=list)
+    intensity_used: bool = False   # whether the intensity vote judged the points (model/vote.py)
 
     @property
     def removed(self) -> int:
@@ -31,8 +33,10 @@ class CleanResult:
 
 
 def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0),
-                 threshold: float | None = None, progress: Callable[[str], None] | None = None) -> CleanResult:
-    """Scores and labels every point of a scan whose sensor stood at `origin`."""
+                 threshold: float | None = None, progress: Callable[[str], None] | None = None,
+                 intensity: np.ndarray | None = None) -> CleanResult:
+    """Scores and labels every point of a scan whose sensor stood at `origin`; `intensity` (one
+    value a point, any scale) lets a model with an intensity vote read it."""
     points = check_points(points)
     origin = np.asarray(origin, dtype=np.float64)
     # Subtracting a zero origin would copy the whole cloud (240 MB at 10M points) for nothing.
@@ -50,7 +54,8 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     prob, cell_feats = predict_cells(bundle, prepared)
     t1 = time.perf_counter()
     say("unprojecting labels to the points")
-    scores = score_points(bundle, prepared, prob, cell_feats)
+    rank = sorted_rank(prepared.layer_map, prepared.points, intensity) if bundle.vote_intensity is not None else None
+    scores = score_points(bundle, prepared, prob, cell_feats, rank=rank)
     t2 = time.perf_counter()
     timings.update(inference=t1 - t0, unprojection=t2 - t1)
     labels = (scores >= threshold).astype(np.uint8)
@@ -59,7 +64,8 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
         warnings.append(f"threshold {threshold:g} is below the refinement gate {REFINE_GATE:g}: points whose "
                         "neighbourhood has no cell at the gate are judged by cell probabilities, not by the head")
     return CleanResult(scores=scores, labels=labels, threshold=threshold,
-                       dropped_zero_range=prepared.layer_map.projection.dropped, seconds=timings, warnings=warnings)
+                       dropped_zero_range=prepared.layer_map.projection.dropped, seconds=timings, warnings=warnings,
+                       intensity_used=reads_intensity(bundle, rank))
 
 
 # A sensor origin this far from the points' centroid means a georeferenced file whose origin was
@@ -100,10 +106,12 @@ def far_from_origin(points: np.ndarray) -> str | None:
 
 
 def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, threshold: float | None = None,
-                  progress: Callable[[str], None] | None = None) -> CleanResult:
+                  progress: Callable[[str], None] | None = None,
+                  intensity: np.ndarray | None = None) -> CleanResult:
     """Scores and labels of one station's points (in Station.index order), in its sensor frame.
     The service runs one of these per station (one task each) and joins them with
-    join_station_results."""
+    join_station_results. `intensity`: the file's, in its point order (scan_io.intensity), or
+    None to judge by geometry alone."""
     station = scan.station_list()[station_index]
     started = time.perf_counter()
     threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
@@ -111,11 +119,12 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
         result = CleanResult(np.zeros(0, np.float32), np.zeros(0, np.uint8), threshold, 0)
     else:
         local, warnings = station_points(scan, station, origin)
-        result = clean_points(local, bundle, threshold=threshold, progress=progress)
+        station_intensity = None if intensity is None else intensity[station.index]
+        result = clean_points(local, bundle, threshold=threshold, progress=progress, intensity=station_intensity)
         result.warnings = warnings + result.warnings
     result.stations = [{"name": station.name or f"station {station_index}", "points": int(len(station.index)),
                         "removed": result.removed, "pose_known": bool(station.pose_known),
-                        "seconds": time.perf_counter() - started}]
+                        "intensity_used": result.intensity_used, "seconds": time.perf_counter() - started}]
     return result
 
 
@@ -141,27 +150,40 @@ def join_station_results(scan, results: list[CleanResult]) -> CleanResult:
     threshold = results[0].threshold if results else 0.5
     return CleanResult(scores=scores, labels=labels, threshold=threshold,
                        dropped_zero_range=sum(r.dropped_zero_range for r in results), seconds=seconds,
-                       stations=per_station, warnings=warnings)
+                       stations=per_station, warnings=warnings,
+                       intensity_used=any(r.intensity_used for r in results))
 
 
 def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None = None,
-               progress: Callable[[str], None] | None = None) -> CleanResult:
+               progress: Callable[[str], None] | None = None, use_intensity: bool = True) -> CleanResult:
     """The method on every station of a scan file, each from its own sensor position; scores and
     labels in the file's point order. Warnings (a georeferenced file cleaned from (0, 0, 0)) also
-    go to scan.info["warnings"] for the report."""
+    go to scan.info["warnings"] for the report. `use_intensity`: read the file's intensity where
+    the model has an intensity vote (False: geometry alone)."""
     say = progress or (lambda message: None)
     stations = scan.station_list()
+    intensity = file_intensity(scan, bundle) if use_intensity else None
     results = []
     for number, station in enumerate(stations):
         if len(stations) > 1:
             say(f"station {number + 1} of {len(stations)}: {station.name or number} "
                 f"({len(station.index):,} points)")
-        results.append(clean_station(scan, number, bundle, origin, threshold, progress))
+        results.append(clean_station(scan, number, bundle, origin, threshold, progress, intensity))
     result = join_station_results(scan, results)
     known = scan.info.setdefault("warnings", [])
     known += [w for w in result.warnings if w not in known]
     result.warnings = list(known)
     return result
+
+
+def file_intensity(scan, bundle: ModelBundle) -> np.ndarray | None:
+    """The scan's intensity where the model reads it (it has an intensity vote), else None:
+    reading a format's fields costs time and memory for nothing otherwise."""
+    if bundle.vote_intensity is None:
+        return None
+    from model.scan_io.intensity import scan_intensity
+
+    return scan_intensity(scan)
 
 
 def set_cpu_threads(threads: int | None = None) -> None:

@@ -53,10 +53,11 @@ def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarra
 
 @torch.inference_mode()
 def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
-                 cell_feats: np.ndarray, rule: str | None = None) -> np.ndarray:
+                 cell_feats: np.ndarray, rule: str | None = None, rank: np.ndarray | None = None) -> np.ndarray:
     """The probability of being virtual for every input point, in input order (rule: the bundle's
     unprojection unless given; "refined" needs a bundle with a refinement head, "voted" one with
-    a refinement head and a vote head)."""
+    a refinement head and a vote head). `rank`: the points' intensity ranks in the map's sorted
+    order (model.intensity.sorted_rank), read by the bundle's intensity vote if it has one."""
     rule = rule or bundle.pipeline.unprojection
     layer_map = prepared.layer_map
     if rule == "eq5":
@@ -69,12 +70,12 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         if bundle.vote is None:
             raise ValueError(f"model {bundle.name!r} has no vote head; use refined, eq5 or nearest_sampled")
         refined = refined_sorted_scores(bundle, prepared, prob, cell_feats)
-        return scatter_to_input(layer_map, vote_scores(bundle.vote, prepared.points, refined, in_place=True))
+        return scatter_to_input(layer_map, voted_sorted_scores(bundle, prepared, refined, rank, in_place=True))
     raise ValueError(f"unknown unprojection rule {rule!r}")
 
 
 def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
-                   rules: list[str | None]) -> dict[str | None, np.ndarray]:
+                   rules: list[str | None], rank: np.ndarray | None = None) -> dict[str | None, np.ndarray]:
     """score_points for each of `rules` on one map (None: the bundle's own rule), keyed as given.
     Where both "refined" and "voted" are asked for, the refinement head, most of their cost, runs
     once: the vote re-judges a copy of its scores (validation and `vpr evaluate` score both)."""
@@ -87,10 +88,26 @@ def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         if refined is not None and rule == "refined":
             out[key] = scatter_to_input(prepared.layer_map, refined)
         elif refined is not None and rule == "voted":
-            out[key] = scatter_to_input(prepared.layer_map, vote_scores(bundle.vote, prepared.points, refined))
+            out[key] = scatter_to_input(prepared.layer_map, voted_sorted_scores(bundle, prepared, refined, rank))
         else:
-            out[key] = score_points(bundle, prepared, prob, cell_feats, rule)
+            out[key] = score_points(bundle, prepared, prob, cell_feats, rule, rank)
     return out
+
+
+def reads_intensity(bundle: ModelBundle, rank: np.ndarray | None, rule: str | None = None) -> bool:
+    """Whether scoring with `rule` (the bundle's own unless given) reads the scan's intensity."""
+    return ((rule or bundle.pipeline.unprojection) == "voted" and rank is not None
+            and bundle.vote_intensity is not None)
+
+
+def voted_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, refined: np.ndarray,
+                        rank: np.ndarray | None, in_place: bool = False) -> np.ndarray:
+    """The vote over the head's scores (sorted order): the intensity vote where the scan has a
+    usable intensity (`rank`) and the bundle one, else the geometry vote."""
+    if rank is not None and bundle.vote_intensity is not None:
+        return vote_scores(bundle.vote_intensity, prepared.points, refined, in_place, rank,
+                           prepared.layer_map.sorted_pixel)
+    return vote_scores(bundle.vote, prepared.points, refined, in_place)
 
 
 def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,

@@ -8,9 +8,10 @@ from model.unprojection import UNPROJECTION_RULES
 
 
 def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
-                  bundle: ModelBundle | None) -> dict[str, np.ndarray]:
+                  bundle: ModelBundle | None, intensity: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Scores of every method on one scan; the model runs once for all its unprojection rules.
-    `labels` are used only by the ceilings (perfect cell labels, unprojected)."""
+    `labels` are used only by the ceilings (perfect cell labels, unprojected); `intensity` (input
+    order) only by a model's intensity vote."""
     from model.baselines.outlier_filters import radius_scores, statistical_scores
     from model.baselines.symmetry import symmetry_scores
 
@@ -18,6 +19,7 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
     model_methods = [m for m in methods if m == "model" or m in UNPROJECTION_RULES or m.startswith("ceiling_")]
     if model_methods:
         from model.inference import predict_cells, scores_by_rule
+        from model.intensity import sorted_rank
         from model.prepare import prepare
         from model.unprojection import cell_labels_from_points, unproject_eq5, unproject_nearest_sampled
 
@@ -31,7 +33,9 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
         rules = {m: None if m == "model" else m for m in model_methods if not m.startswith("ceiling_")}
         if rules:
             prob, cell_feats = predict_cells(bundle, prepared)
-            scores = scores_by_rule(bundle, prepared, prob, cell_feats, list(rules.values()))
+            rank = (sorted_rank(prepared.layer_map, prepared.points, intensity)
+                    if bundle.vote_intensity is not None else None)
+            scores = scores_by_rule(bundle, prepared, prob, cell_feats, list(rules.values()), rank)
             out.update({method: scores[rule] for method, rule in rules.items()})
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}
     for method in methods:

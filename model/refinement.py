@@ -187,11 +187,13 @@ def _wall_mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror:
         column[hole] = value
 
 
-def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray) -> list[np.ndarray]:
+def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray,
+                  nearest_cell: bool = False) -> list[np.ndarray]:
     """The image columns of mirror_columns for mirror images q (K, 3): has an image; the gap from
     q's range to the nearest return at q's pixel and its eight neighbours (in the layers
     bracketing q's range), squashed at 1 m and at 0.25 m; the most free space beyond q over those
-    pixels; and (version 2 on) the free space at q's own pixel."""
+    pixels; and (version 2 on) the free space at q's own pixel. `nearest_cell`: also, last, the
+    flat cell (layer * H * W + pixel) of that nearest return, -1 where there is none."""
     num_layers, h, w = layer_map.ranges.shape
     hw = h * w
     flat_rng, flat_valid, flat_t_min = layer_map.ranges.ravel(), layer_map.valid.ravel(), layer_map.t_min.reshape(-1)
@@ -202,6 +204,7 @@ def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray
     above = np.searchsorted(layer_map.ref_dists, image_range)
     image_range = image_range.astype(np.float32)   # the lookups below compare with float32 maps
     nearest_gap = np.full(len(image), np.inf, dtype=np.float32)
+    nearest = np.full(len(image), -1, dtype=np.int64) if nearest_cell else None
     free_space = np.full(len(image), -np.inf, dtype=np.float32)
     own_free = free_space
     for dv in (-1, 0, 1):
@@ -213,7 +216,10 @@ def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray
             for layer in (above - 1, above, above + 1):
                 flat = np.clip(layer, 0, num_layers - 1) * hw + cell
                 ok = inside & flat_valid.take(flat)
-                nearest_gap = np.minimum(nearest_gap, np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.float32(np.inf)))
+                gap = np.where(ok, np.abs(flat_rng.take(flat) - image_range), np.float32(np.inf))
+                if nearest is not None:
+                    nearest = np.where(gap < nearest_gap, flat, nearest)
+                nearest_gap = np.minimum(nearest_gap, gap)
             t_min = flat_t_min.take(cell)
             if mirror.version >= 2:
                 # No return in a row the scanner covered: the pulse found nothing within its range
@@ -227,6 +233,8 @@ def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray
               _clip_gap(free_space, 2.0)]
     if mirror.version >= 2:
         values.append(_clip_gap(own_free, 2.0))
+    if nearest is not None:
+        values.append(nearest)
     return values
 
 

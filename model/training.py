@@ -106,6 +106,20 @@ def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return points, scan.labels[station.index]
 
 
+def load_labelled_intensity(path: Path) -> np.ndarray | None:
+    """The intensity of load_labelled's points, in its order (model.scan_io.intensity), or None
+    where the file has none."""
+    from model.scan_io import read_scan
+    from model.scan_io.intensity import scan_intensity
+
+    scan = read_scan(path)
+    intensity = scan_intensity(scan)
+    if intensity is None:
+        return None
+    stations = [station for station in scan.station_list() if len(station.index)]
+    return intensity[stations[0].index] if len(stations) == 1 else None
+
+
 @dataclass
 class NetworkSample:
     """Only what a training step reads: a tenth of a full Sample's memory, so hundreds fit."""
@@ -379,7 +393,7 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
     balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time."""
     bundle = ModelBundle("refinement", pipeline, network).eval()
 
-    def draw(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
+    def draw(sample: Sample, path: Path) -> tuple[np.ndarray, np.ndarray]:
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         layer_map = sample.prepared.layer_map
         point_labels = sample.labels[layer_map.order]
@@ -393,9 +407,9 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
                          progress, "refine maps")
 
 
-def rows_of_scans(paths: list[Path], draw: Callable[[Sample], tuple[np.ndarray, np.ndarray]],
+def rows_of_scans(paths: list[Path], draw: Callable[[Sample, Path], tuple[np.ndarray, np.ndarray]],
                   loader: SampleLoader, progress: Progress | None, stage: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """A head's training rows: `draw(sample)` gives one scan's (features, (label, weight) rows);
+    """A head's training rows: `draw(sample, path)` gives one scan's (features, (label, weight) rows);
     scans are prepared (or loaded from the loader's map cache) one at a time."""
     feats, labels = [], []
     if progress is not None:
@@ -403,7 +417,7 @@ def rows_of_scans(paths: list[Path], draw: Callable[[Sample], tuple[np.ndarray, 
     for done, path in enumerate(paths, 1):
         if progress is not None and done > 1:
             progress.update(done - 1)
-        scan_feats, scan_labels = draw(loader.load(path))
+        scan_feats, scan_labels = draw(loader.load(path), path)
         feats.append(scan_feats)
         labels.append(scan_labels)
     if progress is not None:

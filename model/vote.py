@@ -31,6 +31,9 @@ VOXEL_SIZES_M = tuple(BASE_VOXEL_M * 2 ** level for level in VOXEL_LEVELS)
 GRID_SHIFTS = (0.0, 0.5)                  # in voxels
 GRIDS = tuple((level, shift) for level in VOXEL_LEVELS for shift in GRID_SHIFTS)
 VOTE_FEATURES = 3 + 2 * len(GRIDS)
+# The intensity vote's further inputs (IntensityTables): the point's intensity rank, its voxel's
+# mean rank on each grid, and four columns of its map pixel's returns.
+INTENSITY_FEATURES = 1 + len(GRIDS) + 4
 # Points whose own score is below this keep it: far below any threshold validation chooses
 # (0.3-0.5). Gating on the highest voxel mean around a point instead sent 2.5 times as many points
 # through the vote for the same pooled F1 to four decimals (validation and test, docs/RESULTS.md).
@@ -66,13 +69,16 @@ def grid_buckets(cells: np.ndarray, level: int, shift: float, bits: int) -> np.n
 class VoxelTables:
     """Per grid, each bucket's mean score and log point count, over all the points of a scan."""
 
-    def __init__(self, points: np.ndarray, scores: np.ndarray, workers: int = 1):
+    def __init__(self, points: np.ndarray, scores: np.ndarray, workers: int = 1, rank: np.ndarray | None = None):
+        """`rank`: the points' intensity ranks (model/intensity.py), for an intensity vote: each
+        bucket's mean rank is counted in the same pass, on the same buckets."""
         self.points = points
         self.bits = table_bits(len(points))
         size = 1 << self.bits
         # float32 accumulators: exact for counts below 2**24 a bucket, and half the memory.
         counts = [np.zeros(size, np.float32) for _ in GRIDS]
         sums = [np.zeros(size, np.float32) for _ in GRIDS]
+        rank_sums = [np.zeros(size, np.float32) for _ in GRIDS] if rank is not None else None
         # Points in chunks of TABLE_CHUNK: the base cells and buckets of a 10M-point scan at once
         # would be 200 MB beside the maps, and each chunk's bincounts write whole tables. The
         # grids of a chunk are counted side by side (each task adds to its own grid's tables
@@ -81,27 +87,34 @@ class VoxelTables:
             for start in range(0, len(points), TABLE_CHUNK):
                 cells = base_cells(points[start:start + TABLE_CHUNK])
                 weights = np.asarray(scores[start:start + TABLE_CHUNK], dtype=np.float64)
+                ranks = None if rank is None else np.asarray(rank[start:start + TABLE_CHUNK], dtype=np.float64)
 
                 def count(g: int) -> None:
                     level, shift = GRIDS[g]
                     buckets = grid_buckets(cells, level, shift, self.bits)
                     counts[g] += np.bincount(buckets, minlength=size)
                     sums[g] += np.bincount(buckets, weights=weights, minlength=size)
+                    if ranks is not None:
+                        rank_sums[g] += np.bincount(buckets, weights=ranks, minlength=size)
 
                 list(pool.map(count, range(len(GRIDS))))   # list(): re-raises a task's error here
-        for total, count in zip(sums, counts):
+        for g, (total, count) in enumerate(zip(sums, counts)):
             total /= np.maximum(count, 1)           # in place: sums become means, counts log counts
+            if rank_sums is not None:
+                rank_sums[g] /= np.maximum(count, 1)
             np.log1p(count, out=count)
             count *= np.float32(0.2)
-        self.means, self.log_counts = sums, counts
+        self.means, self.log_counts, self.rank_means = sums, counts, rank_sums
 
     def features(self, rows: np.ndarray, scores: np.ndarray) -> np.ndarray:
         """(len(rows), VOTE_FEATURES) float32: the rows' logit/4, score, range/50 m, then per grid
-        the voxel's mean score and log count / 5."""
+        the voxel's mean score and log count / 5; with ranks counted, per grid the voxel's mean
+        rank after those (len(GRIDS) more columns)."""
         points = np.asarray(self.points[rows], dtype=np.float32)
         own = np.asarray(scores, dtype=np.float32)[rows]
         clipped = np.clip(own, 1e-4, 1 - 1e-4)
-        feats = np.empty((len(rows), VOTE_FEATURES), dtype=np.float32)
+        extra = 0 if self.rank_means is None else len(GRIDS)
+        feats = np.empty((len(rows), VOTE_FEATURES + extra), dtype=np.float32)
         feats[:, 0] = np.log(clipped / (1 - clipped)) * 0.25
         feats[:, 1] = own
         feats[:, 2] = np.linalg.norm(points, axis=1) * (1 / 50.0)
@@ -110,7 +123,45 @@ class VoxelTables:
             buckets = grid_buckets(cells, level, shift, self.bits)
             feats[:, 3 + 2 * g] = self.means[g][buckets]
             feats[:, 4 + 2 * g] = self.log_counts[g][buckets]
+            if extra:
+                feats[:, VOTE_FEATURES + g] = self.rank_means[g][buckets]
         return feats
+
+
+class IntensityTables:
+    """The intensity evidence around each point (model/intensity.py's rank within its range band):
+    a ghost seen in glass is dimmer than the room behind the same pane, and a region of them
+    dimmer than the real surfaces around it. The voxels' mean ranks come from VoxelTables (the
+    same buckets); here, per map pixel, the rank of its nearest return, its mean and highest rank."""
+
+    def __init__(self, sorted_pixel: np.ndarray, rank: np.ndarray):
+        if rank.shape != sorted_pixel.shape:
+            raise ValueError("rank and sorted_pixel need one value per point")
+        self.rank = np.asarray(rank, dtype=np.float32)
+        # Points are sorted by (pixel, range): a pixel's returns are one run, its first the nearest.
+        self.is_first = np.ones(len(rank), bool)
+        self.is_first[1:] = sorted_pixel[1:] != sorted_pixel[:-1]
+        self.first = np.flatnonzero(self.is_first)
+        self.run = np.cumsum(self.is_first) - 1
+        if self.first.size:
+            run_size = np.diff(np.append(self.first, len(rank)))
+            self.pixel_mean = (np.add.reduceat(self.rank, self.first, dtype=np.float64) / run_size).astype(np.float32)
+            self.pixel_max = np.maximum.reduceat(self.rank, self.first)
+
+
+def vote_features(tables: VoxelTables, rows: np.ndarray, scores: np.ndarray,
+                  brightness: IntensityTables | None = None) -> np.ndarray:
+    """What a vote head reads for `rows`: VoxelTables' VOTE_FEATURES; for an intensity vote
+    (tables with ranks, and `brightness`) INTENSITY_FEATURES more: the rows' rank, per grid the
+    voxel's mean rank, then the rank of the pixel's nearest return, whether the row is that
+    return, the pixel's mean and highest rank."""
+    feats = tables.features(rows, scores)
+    if brightness is None:
+        return feats
+    run = brightness.run[rows]
+    return np.column_stack([feats[:, :VOTE_FEATURES], brightness.rank[rows], feats[:, VOTE_FEATURES:],
+                            brightness.rank[brightness.first[run]], brightness.is_first[rows].astype(np.float32),
+                            brightness.pixel_mean[run], brightness.pixel_max[run]]).astype(np.float32, copy=False)
 
 
 def gated(scores: np.ndarray) -> np.ndarray:
@@ -133,23 +184,32 @@ class VoteHead(nn.Module):
 
 
 @torch.inference_mode()
-def vote_scores(head: VoteHead, points: np.ndarray, scores: np.ndarray, in_place: bool = False) -> np.ndarray:
+def vote_scores(head: VoteHead, points: np.ndarray, scores: np.ndarray, in_place: bool = False,
+                rank: np.ndarray | None = None, sorted_pixel: np.ndarray | None = None) -> np.ndarray:
     """The voted score of every point (same order as `points` and `scores`). `in_place`: written
     over `scores` (float32), which saves a copy of 40 MB at 10M points: each chunk reads its own
-    rows' scores before writing them, and the tables are built before any chunk runs."""
+    rows' scores before writing them, and the tables are built before any chunk runs. With `rank`
+    (model/intensity.py, in the same order) and the map's `sorted_pixel` the head is an intensity
+    vote and reads IntensityTables' columns too."""
     if in_place and scores.dtype != np.float32:
         raise ValueError("in-place voting needs float32 scores")
+    expected = VOTE_FEATURES + (INTENSITY_FEATURES if rank is not None else 0)
+    if head.in_features != expected:
+        raise ValueError(f"this vote head reads {head.in_features} features, "
+                         f"{'an intensity vote' if rank is not None else 'a geometry vote'} gives {expected}")
     out = scores if in_place else np.asarray(scores, dtype=np.float32).copy()
     rows = gated(scores)
     if rows.size == 0:
         return out
     workers = max(1, torch.get_num_threads())     # the cores the process owns (model.clean.set_cpu_threads)
-    tables = VoxelTables(points, scores, workers)
+    tables = VoxelTables(points, scores, workers, rank)
+    brightness = None if rank is None else IntensityTables(sorted_pixel, rank)
 
     def vote_chunk(start: int) -> None:           # chunks write disjoint rows of `out`
         chunk = rows[start:start + VOTE_CHUNK]
+        feats = vote_features(tables, chunk, scores, brightness)
         with torch.inference_mode():
-            out[chunk] = torch.sigmoid(head(torch.from_numpy(tables.features(chunk, scores)))).numpy()
+            out[chunk] = torch.sigmoid(head(torch.from_numpy(feats))).numpy()
 
     with ThreadPoolExecutor(workers, thread_name_prefix="vpr-vote") as pool:
         list(pool.map(vote_chunk, range(0, rows.size, VOTE_CHUNK)))

@@ -15,9 +15,10 @@ import torch
 
 from model.checkpoint import ModelBundle
 from model.inference import predict_cells, refined_sorted_scores
+from model.intensity import sorted_rank
 from model.progress import Progress
-from model.training import Sample, SampleLoader, balanced_draw, fit_head, rows_of_scans
-from model.vote import VoteHead, VoxelTables, gated
+from model.training import Sample, SampleLoader, balanced_draw, fit_head, load_labelled_intensity, rows_of_scans
+from model.vote import INTENSITY_FEATURES, VOTE_FEATURES, IntensityTables, VoteHead, VoxelTables, gated, vote_features
 
 VOTE_POINTS_PER_SCAN = 40000
 VOTE_STEPS = 4000
@@ -26,16 +27,23 @@ VOTE_LR = 3e-3
 
 
 def vote_data(bundle: ModelBundle, paths: list[Path], points_per_scan: int, rng: np.random.Generator,
-              loader: SampleLoader | None = None,
-              progress: Progress | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+              loader: SampleLoader | None = None, progress: Progress | None = None,
+              intensity: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
     """Vote features and (label, weight) rows of up to `points_per_scan` gated points a scan (drawn
-    as the head's are, model.training.balanced_draw), from the bundle's refined scores."""
-    def draw(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
-        prob, cell_feats = predict_cells(bundle, sample.prepared)
-        scores = refined_sorted_scores(bundle, sample.prepared, prob, cell_feats)
-        point_labels = sample.labels[sample.prepared.layer_map.order]
+    as the head's are, model.training.balanced_draw), from the bundle's refined scores. With
+    `intensity` the intensity vote's columns too, and a scan without usable intensity gives no rows."""
+    def draw(sample: Sample, path: Path) -> tuple[np.ndarray, np.ndarray]:
+        prepared = sample.prepared
+        rank = sorted_rank(prepared.layer_map, prepared.points, load_labelled_intensity(path)) if intensity else None
+        if intensity and rank is None:
+            return np.zeros((0, VOTE_FEATURES + INTENSITY_FEATURES), np.float32), np.zeros((0, 2))
+        prob, cell_feats = predict_cells(bundle, prepared)
+        scores = refined_sorted_scores(bundle, prepared, prob, cell_feats)
+        point_labels = sample.labels[prepared.layer_map.order]
         chosen, weight = balanced_draw(point_labels, gated(scores), points_per_scan, rng)
-        feats = VoxelTables(sample.prepared.points, scores).features(chosen, scores)
+        tables = VoxelTables(prepared.points, scores, rank=rank)
+        brightness = None if rank is None else IntensityTables(prepared.layer_map.sorted_pixel, rank)
+        feats = vote_features(tables, chosen, scores, brightness)
         return feats, np.stack([point_labels[chosen], weight], axis=1)
 
     return rows_of_scans(paths, draw, loader or SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None),
@@ -44,12 +52,47 @@ def vote_data(bundle: ModelBundle, paths: list[Path], points_per_scan: int, rng:
 
 def train_vote(bundle: ModelBundle, paths: list[Path], steps: int = VOTE_STEPS, hidden: int = VOTE_HIDDEN,
                seed: int = 0, points_per_scan: int = VOTE_POINTS_PER_SCAN, loader: SampleLoader | None = None,
-               log: Callable[[str], None] = print, progress: Progress | None = None) -> VoteHead:
-    """A vote head for `bundle` (which needs its refinement head) trained on the labelled `paths`."""
+               log: Callable[[str], None] = print, progress: Progress | None = None,
+               intensity: bool = False) -> VoteHead:
+    """A vote head for `bundle` (which needs its refinement head) trained on the labelled `paths`;
+    with `intensity` an intensity vote, trained on those of the scans that carry intensity."""
     if bundle.refinement is None:
         raise ValueError(f"model {bundle.name!r} has no refinement head: the vote re-judges the head's scores")
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
-    feats, target = vote_data(bundle.eval(), paths, points_per_scan, rng, loader, progress)
+    feats, target = vote_data(bundle.eval(), paths, points_per_scan, rng, loader, progress, intensity)
+    if len(feats) == 0:
+        raise ValueError("none of the vote's scans has usable intensity (a field of its own, or "
+                         "NAME.intensity.npy beside an .npy)")
     return fit_head(feats, target, hidden, steps, rng, lr=VOTE_LR, log=log, progress=progress,
                     head=VoteHead(feats.shape[1], hidden), stage="vote")
+
+
+def calibrate_intensity_vote(bundle: ModelBundle, val: list[tuple[Sample, np.ndarray | None]]) -> dict:
+    """Shifts the intensity vote's output so that the model's one threshold is where it scores
+    best on the validation scans that have intensity ((sample, intensity) pairs): a model has one
+    threshold for every scan, with or without intensity, and the two votes' best thresholds need
+    not agree. Returns what was found (also in metadata["vote_intensity"]["calibration"])."""
+    from model.evaluation import pr_curve
+    from model.inference import score_points
+
+    labels, scores = [], []
+    for sample, intensity in val:
+        rank = sorted_rank(sample.prepared.layer_map, sample.prepared.points, intensity)
+        if rank is None:
+            continue
+        prob, cell_feats = predict_cells(bundle, sample.prepared)
+        labels.append(sample.labels)
+        scores.append(score_points(bundle, sample.prepared, prob, cell_feats, "voted", rank))
+    if not labels:
+        raise ValueError("no validation scan has usable intensity")
+    curve = pr_curve(np.concatenate(labels), np.concatenate(scores), np.round(np.arange(0.3, 0.91, 0.05), 2))
+    best = max(curve, key=lambda point: point["f1"])
+    target = bundle.pipeline.threshold
+    shift = float(np.log(target / (1 - target)) - np.log(best["threshold"] / (1 - best["threshold"])))
+    with torch.no_grad():
+        bundle.vote_intensity.mlp[-1].bias += shift
+    calibration = {"best_threshold": best["threshold"], "best": best, "logit_shift": shift,
+                   "threshold": target, "scans": len(labels)}
+    bundle.metadata.setdefault("vote_intensity", {})["calibration"] = calibration
+    return calibration

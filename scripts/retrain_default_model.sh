@@ -6,7 +6,8 @@
 # head (mirror features) on 240 scans the network never saw: vpr-cpu-v6, kept as model/weights/v6.pt.
 # Then stage 4 on free-standing reflectors and stage 5 on sector base scenes, the snapshot with the
 # best mean over the validation groups, and the head: vpr-cpu-v9. Then the neighbourhood vote on 168
-# scans neither the network nor the head saw: vpr-cpu-v10, the default. About 6 h on 2 CPU cores.
+# scans neither the network nor the head saw: vpr-cpu-v10. Then, on the same scans, the intensity
+# vote for scans that carry intensity: vpr-cpu-v11, the default. About 6 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -66,3 +67,8 @@ for f in "$DATA"/partial_bases_stack/*.ply; do $VPR synth -o "$DATA/base_stack/$
 [ -f "$RUNS/cpu_v10.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_v9.pt" -o "$RUNS/cpu_v10.pt" \
     --name vpr-cpu-v10 --scans "$DATA/stack" "$DATA/rr_stack" "$DATA"/base_stack/* --val "$DATA/val" "$DATA/rr_val"
 PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v10.pt" --val "$DATA/val" "$DATA/rr_val"   # installs it
+# Stage 7: the intensity vote (model/vote.py, IntensityTables) on the same scans' intensity, its
+# output shifted to v10's threshold on the validation scans: vpr-cpu-v11, installed as the default.
+[ -f "$RUNS/cpu_v11.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py model/weights/default.pt -o "$RUNS/cpu_v11.pt" \
+    --intensity --name vpr-cpu-v11 --scans "$DATA/stack" "$DATA/rr_stack" "$DATA"/base_stack/* --val "$DATA/val" "$DATA/rr_val"
+cp "$RUNS/cpu_v11.pt" model/weights/default.pt

@@ -29,6 +29,8 @@ class JobOptions(BaseModel):
     origin: list[float] | None = None
     output_format: str = "same"
     mark: bool = False
+    intensity: bool = Field(True, description="read the scan's intensity where the model has an intensity vote "
+                                              "(false: geometry alone, as `vpr clean --no-intensity`)")
 
     @field_validator("origin")
     @classmethod

@@ -150,3 +150,22 @@ def test_clean_with_another_unprojection_rule(tmp_path, plumbing_model):
     result = run_vpr("clean", scan, "-o", tmp_path / "o.npy", "--model", plumbing_model, "--rule", "voted",
                      "--threshold", "0.5")
     assert result.returncode == 2 and "no vote head" in result.stderr, result.stderr
+
+
+def test_the_default_model_reads_the_intensity_beside_an_npy_unless_told_not_to(tmp_path):
+    from model.synth import ScannerParams, generate_scan
+
+    synth = generate_scan("street", 7002, ScannerParams(step_deg=0.5), randomize_scanner=False)
+    scan = tmp_path / "street.npy"
+    np.save(scan, synth.points.astype(np.float32))
+    np.save(tmp_path / "street.intensity.npy", synth.intensity.astype(np.float32))
+    reports = {}
+    for flag in ([], ["--no-intensity"]):
+        report, scores = tmp_path / f"r{len(flag)}.json", tmp_path / f"s{len(flag)}.npy"
+        result = run_vpr("clean", scan, "-o", tmp_path / "out.npy", "--report", report, "--scores-out", scores, *flag)
+        assert result.returncode == 0, result.stderr
+        reports[bool(flag)] = (json.loads(report.read_text()), np.load(scores))
+    (with_intensity, scores_with), (geometry, scores_without) = reports[False], reports[True]
+    assert with_intensity["intensity_used"] and not geometry["intensity_used"]
+    assert with_intensity["stations"][0]["intensity_used"]
+    assert not np.array_equal(scores_with, scores_without)

@@ -139,3 +139,23 @@ def test_vpr_evaluate_of_a_georeferenced_file_warns_and_takes_the_sensor_positio
     _, beside = evaluate(site)
     assert beside["warnings"] == {} and beside["pooled"]["model"]["f1"] == pytest.approx(expected, abs=0.01)
     assert unplaced["pooled"]["model"]["f1"] < expected - 0.3   # projected from 3.6 km away
+
+
+def test_vpr_evaluate_reads_the_intensity_beside_a_scan_and_names_the_scans_it_read(tmp_path):
+    from model.synth import ScannerParams, generate_scan
+
+    scan = generate_scan("office", 1002, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    np.save(tmp_path / "office.npy", np.column_stack([scan.points, scan.labels]).astype(np.float32))
+    np.save(tmp_path / "office.intensity.npy", scan.intensity.astype(np.float32))
+    figures = {}
+    for extra in ([], ["--no-intensity"]):
+        out = tmp_path / "eval.json"
+        result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", str(tmp_path / "office.npy"),
+                                 "--method", "model,refined", "--json", str(out), *extra],
+                                capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr
+        figures[bool(extra)] = json.loads(out.read_text())
+    assert figures[False]["intensity_read"] == ["office.npy"] and figures[True]["intensity_read"] == []
+    with_intensity, geometry = figures[False]["pooled"], figures[True]["pooled"]
+    assert with_intensity["refined"] == geometry["refined"]      # only the vote reads intensity
+    assert with_intensity["model"] != geometry["model"]

@@ -176,3 +176,21 @@ def test_deleting_a_running_job_leaves_nothing_behind(acme, service, tmp_path):
     store = service.store()
     assert acme.http.get(f"/v1/jobs/{job['id']}").status_code == 404
     assert not [o for o in store.list(keys.job_prefix("acme", job["id"]), recursive=True) if not o.is_dir]
+
+
+def test_a_job_reads_the_scans_intensity_unless_told_not_to(acme, tmp_path):
+    from model.synth import ScannerParams, generate_scan
+
+    synth = generate_scan("street", 7005, ScannerParams(step_deg=0.6), randomize_scanner=False)
+    pts = tmp_path / "street.pts"      # Leica's PTS: x y z intensity, which carries the intensity
+    rows = np.column_stack([synth.points, np.round(synth.intensity * 2000)])
+    pts.write_text(f"{len(rows)}\n" + "\n".join(f"{x:.4f} {y:.4f} {z:.4f} {int(i)}" for x, y, z, i in rows) + "\n")
+    scan = acme.upload(pts)
+    read = acme.wait(acme.submit(scan["id"])["id"])
+    ignored = acme.wait(acme.submit(scan["id"], options={"intensity": False})["id"])
+    assert read["state"] == ignored["state"] == "succeeded", (read, ignored)
+    assert json.loads(acme.artifact(read["id"], "report"))["intensity_used"]
+    assert not json.loads(acme.artifact(ignored["id"], "report"))["intensity_used"]
+    scores_read = np.load(io.BytesIO(acme.artifact(read["id"], "scores")))
+    scores_ignored = np.load(io.BytesIO(acme.artifact(ignored["id"], "scores")))
+    assert not np.array_equal(scores_read, scores_ignored)

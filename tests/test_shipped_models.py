@@ -21,3 +21,15 @@ def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else
     metrics = point_metrics(scan.labels.astype(bool), result.labels.astype(bool))
     assert metrics["recall"] >= 0.6 and metrics["precision"] >= 0.6
     assert np.mean(result.labels[scan.labels == 0]) <= 0.03
+
+
+@pytest.mark.parametrize("use_intensity", [True, False])
+def test_the_default_model_reads_the_scans_intensity_and_does_its_job_with_it_or_without(use_intensity):
+    bundle = load_bundle(WEIGHTS / "default.pt")
+    assert bundle.vote_intensity is not None
+    scan = generate_scan("street", 7001, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    result = clean_points(scan.points, bundle, intensity=scan.intensity if use_intensity else None)
+    assert result.intensity_used == use_intensity
+    metrics = point_metrics(scan.labels.astype(bool), result.labels.astype(bool))
+    assert metrics["recall"] >= 0.6 and metrics["precision"] >= 0.6
+    assert np.mean(result.labels[scan.labels == 0]) <= 0.03

@@ -200,6 +200,12 @@ def test_the_sensor_position_beside_the_file_is_uploaded_with_it(api, scan, caps
     assert len(api.uploads) == 2                                   # nothing sent
 
 
+def test_no_intensity_asks_the_job_for_geometry_alone(api, scan):
+    assert submit(scan, "--no-intensity", url=api.url) == 0
+    (job_request,) = api.job_requests
+    assert job_request["body"]["options"] == {"intensity": False}
+
+
 def test_without_wait_prints_the_job_id(api, scan, capsys):
     assert submit(scan, url=api.url) == 0
     assert capsys.readouterr().out.strip() == "job-0"

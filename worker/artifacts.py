@@ -69,6 +69,7 @@ class ArtifactWriter:
             "points_at_origin_kept": result.dropped_zero_range,
             "threshold": result.threshold,
             "rule": self.bundle.pipeline.unprojection,
+            "intensity_used": bool(getattr(result, "intensity_used", False)),
             "model": {"name": self.bundle.name, "sha256": self.bundle.sha256},
             "stations": getattr(result, "stations", []),
             "warnings": list(self.scan.info.get("warnings", [])),

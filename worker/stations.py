@@ -65,13 +65,14 @@ class StationParts:
             meta = json.loads(str(part["meta"]))
             results.append(CleanResult(scores=part["scores"], labels=part["labels"], threshold=meta["threshold"],
                                        dropped_zero_range=meta["dropped"], seconds=meta["seconds"],
-                                       stations=meta["stations"], warnings=meta["warnings"]))
+                                       stations=meta["stations"], warnings=meta["warnings"],
+                                       intensity_used=any(s.get("intensity_used", False) for s in meta["stations"])))
         return results
 
 
 def run_station(svc: Services, tenant: str, job_id: str, attempt: int, station: int, celery) -> str:
     """Cleans one station of a job's scan and stores its part; then hands back to the job's task."""
-    from model.clean import clean_station
+    from model.clean import clean_station, file_intensity
     from model.scan_io import read_scan
 
     try:
@@ -93,8 +94,10 @@ def run_station(svc: Services, tenant: str, job_id: str, attempt: int, station: 
                 try:
                     scan = read_scan(path, max_points=svc.settings.max_points)
                     origin = job.options.get("origin") or scan_record.origin
-                    result = clean_station(scan, station, bundle_for_job(svc.settings, job.options), origin,
-                                           job.options.get("threshold"))
+                    bundle = bundle_for_job(svc.settings, job.options)
+                    result = clean_station(scan, station, bundle, origin, job.options.get("threshold"),
+                                           intensity=file_intensity(scan, bundle)
+                                           if job.options.get("intensity", True) else None)
                 except ScanInputError as error:
                     svc.store.put_json(parts.key(station, "error.json"), {"message": str(error)})
                 else:

@@ -21,7 +21,30 @@ def read_npy(path: Path) -> Scan:
     array = np.asarray(array)
     labels, note = label_column(array[:, 3]) if array.shape[1] == 4 else (None, None)
     return Scan(points=array[:, :3].astype(np.float64), format="npy", source=array, labels=labels,
-                info={"labels_note": note} if note else {})
+                info={"labels_note": note} if note else {},
+                sidecar_intensity=read_intensity_sidecar(path, array.shape[0]))
+
+
+def intensity_sidecar_path(path: Path) -> Path:
+    """NAME.intensity.npy beside NAME.npy: where `vpr synth` writes a scan's intensity."""
+    return path.with_name(path.name[:-len(path.suffix)] + ".intensity.npy")
+
+
+def read_intensity_sidecar(path: Path, points: int) -> np.ndarray | None:
+    """The intensity file beside an NPY scan, or None when there is none. One that cannot be the
+    scan's (unreadable, not one number a point) is refused by name: a scan cleaned without its
+    intensity would be judged by other evidence than its owner expects."""
+    sidecar = intensity_sidecar_path(path)
+    if sidecar == path or not sidecar.is_file():
+        return None
+    try:
+        values = np.load(sidecar, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as error:
+        raise ScanInputError(f"{sidecar.name}: not a readable NPY array ({error})") from error
+    if values.shape != (points,) or not np.issubdtype(values.dtype, np.number):
+        raise ScanInputError(f"{sidecar.name}: expected {points:,} intensity values (one number per point of "
+                             f"{path.name}), got shape {values.shape} and dtype {values.dtype}")
+    return values
 
 
 def write_npy(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:

@@ -26,6 +26,9 @@ class Scan:
     labels: np.ndarray | None = None  # (N,) uint8 ground truth, where the file carries one
     info: dict = field(default_factory=dict)
     stations: list[Station] = field(default_factory=list)  # empty = one station, all points
+    # Per-point intensity from a file beside the scan (NAME.intensity.npy beside NAME.npy, as
+    # `vpr synth` writes them); formats with an intensity field keep it in `source`.
+    sidecar_intensity: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.points.shape[0])

@@ -1,0 +1,127 @@
+"""Does the return's intensity help the neighbourhood vote? The shipped vote's inputs against the
+same inputs plus intensity, trained and scored as bench.vote_inputs does.
+
+    .venv/bin/python -m bench.intensity_vote --scans data/stack data/rr_stack data/base_stack/* \
+        --val data/val data/rr_val --held-out data/test data/rr_test data/val2 data/rr_test2 \
+        data/base_pump data/base_pump2 [--json docs/results/intensity_vote.json]
+
+A ghost seen in glass comes back with the small share of the pulse the pane reflects (Fresnel:
+a few per cent head-on), a real room behind the pane with the share it lets through; so behind
+the same window the ghost is much dimmer than the room. Scanners calibrate intensity differently
+(8 or 16 bit, float, range-compensated or not), so the vote would read no raw value, only the
+point's rank among the scan's points of about the same range (model.intensity): invariant to
+any calibration that keeps the order of the values. The columns (model/vote.py, the shipped
+intensity vote's): that rank, per grid of the vote the voxel's mean rank, and the ranks of the
+point's map pixel's returns. Each scan's intensity comes from the synthetic generator's
+NAME.intensity.npy beside it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bench.vote_inputs import all_rows, score_variants
+from cli.inputs import labelled_files
+from model.checkpoint import load_bundle
+from model.clean import set_cpu_threads
+from model.inference import predict_cells, refined_sorted_scores
+from model.intensity import sorted_rank
+from model.refinement import MIRROR_MIN_DEPTH, MirrorGeometry, _image_values, reflect_points
+from model.unprojection import sorted_point_layers
+from model.training import SampleLoader, balanced_draw, load_labelled_intensity
+from model.vote import GRIDS, VOTE_FEATURES, IntensityTables, VoxelTables, gated, vote_features
+from model.vote_training import VOTE_POINTS_PER_SCAN
+
+
+def image_rank_columns(prepared, rows: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """For rows behind their pixel's first surface: reflected in that surface's plane as the
+    refinement head's mirror columns do (version 2), the rank of the return nearest the image
+    (a ghost's original is brighter than the ghost), the row's rank minus it, and the squashed
+    gap to it (model.refinement). Zeros for the other rows and where no return is near."""
+    layer_map = prepared.layer_map
+    geometry = MirrorGeometry.of(prepared, 2)
+    layers = sorted_point_layers(layer_map, rows)
+    depth = layers.range - layer_map.t_min.reshape(-1)[layers.pixel]
+    behind = np.flatnonzero(depth > MIRROR_MIN_DEPTH)
+    columns = np.zeros((rows.size, 4), np.float32)
+    if behind.size:
+        pix = layers.pixel[behind]
+        image = reflect_points(prepared.points[rows[behind]].astype(np.float64), geometry.surface[pix],
+                               geometry.normals[pix])
+        values = _image_values(layer_map, geometry, image, nearest_cell=True)
+        cell = values[-1]
+        found = cell >= 0
+        input_rank = np.zeros(layer_map.projection.kept.size, np.float32)
+        input_rank[layer_map.order] = rank
+        image_rank = np.where(found, input_rank[layer_map.index.reshape(-1)[np.maximum(cell, 0)]], 0.0)
+        columns[behind, 0] = found
+        columns[behind, 1] = image_rank
+        columns[behind, 2] = np.where(found, rank[rows[behind]] - image_rank, 0.0)
+        columns[behind, 3] = values[2]
+    return columns
+
+
+def scan_rows(bundle, loader, path: Path, rng) -> dict[str, np.ndarray]:
+    """One scan's rows as bench.vote_inputs.scan_rows draws them, with the shipped intensity
+    vote's columns (model.vote.vote_features) split into the groups the variants pick from."""
+    sample = loader.load(path)
+    prepared, layer_map = sample.prepared, sample.prepared.layer_map
+    prob, cell_feats = predict_cells(bundle, prepared)
+    scores = refined_sorted_scores(bundle, prepared, prob, cell_feats)
+    labels = sample.labels[layer_map.order]
+    if rng is None:
+        rows, weight = gated(scores), None
+    else:
+        rows, weight = balanced_draw(labels, gated(scores), VOTE_POINTS_PER_SCAN, rng)
+    rank = sorted_rank(layer_map, prepared.points, load_labelled_intensity(path))
+    tables = VoxelTables(prepared.points, scores, rank=rank)
+    feats = vote_features(tables, rows, scores, IntensityTables(layer_map.sorted_pixel, rank))
+    own_and_voxels = VOTE_FEATURES + 1 + len(GRIDS)
+    groups = {"shipped": feats[:, :VOTE_FEATURES], "intensity": feats[:, VOTE_FEATURES:own_and_voxels],
+              "pixel": feats[:, own_and_voxels:], "image": image_rank_columns(prepared, rows, rank)}
+    groups["label"] = labels[rows].astype(np.float32)
+    groups["weight"] = np.ones(rows.size) if weight is None else weight
+    groups["virtual_left_out"] = np.array([labels.sum() - labels[rows].sum()])
+    return groups
+
+
+VARIANTS = {
+    "shipped inputs": lambda g: [g["shipped"]],
+    "+ intensity rank, own": lambda g: [g["shipped"], g["intensity"][:, :1]],
+    "+ intensity rank, own + voxels": lambda g: [g["shipped"], g["intensity"]],
+    "+ own + pixel's returns": lambda g: [g["shipped"], g["intensity"][:, :1], g["pixel"]],
+    "+ own + voxels + pixel's returns": lambda g: [g["shipped"], g["intensity"], g["pixel"]],
+    "+ own + voxels + pixel + image's rank": lambda g: [g["shipped"], g["intensity"], g["pixel"], g["image"]],
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--model", type=Path, default=Path("model/weights/default.pt"))
+    parser.add_argument("--scans", type=Path, nargs="+", required=True, help="the vote's training scans")
+    parser.add_argument("--val", type=Path, nargs="+", required=True)
+    parser.add_argument("--held-out", type=Path, nargs="*", default=[], help="folders, each a held-out set")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    set_cpu_threads()
+    bundle = load_bundle(args.model).eval()
+    loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
+    rng = np.random.default_rng(0)
+    train = all_rows(bundle, loader, labelled_files(args.scans), rng, scan_rows)
+    after_draws = rng.bit_generator.state
+    val = all_rows(bundle, loader, labelled_files(args.val), None, scan_rows)
+    held_out = {folder.name: all_rows(bundle, loader, labelled_files([folder]), None, scan_rows)
+                for folder in args.held_out}
+    print(f"{'vote inputs':<32}{'inputs':>7}{'F1':>8}{'P':>8}{'R':>8}{'thr':>6}  " + "  ".join(held_out))
+    results = score_variants(VARIANTS, train, val, held_out, after_draws)
+    if args.json:
+        args.json.write_text(json.dumps({"model": bundle.name, "scans": [str(p) for p in args.scans],
+                                         "val": [str(p) for p in args.val],
+                                         "held_out": [str(p) for p in args.held_out], "results": results}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""Intensity as the model reads it: the rank within a range band, where a scan's intensity comes
+from, the intensity vote, and how a model file and `vpr clean` use it."""
+import numpy as np
+import pytest
+import torch
+
+from model.errors import ScanInputError
+from model.evaluation import point_metrics
+from model.intensity import range_bands, range_rank, sorted_rank, usable
+from model.training import balanced_draw, fit_head
+from model.vote import (INTENSITY_FEATURES, VOTE_FEATURES, IntensityTables, VoteHead, VoxelTables, gated, vote_features,
+                        vote_scores)
+from tests.conftest import real_fixtures_dir
+
+REAL = real_fixtures_dir()
+
+
+def points_at(ranges: np.ndarray) -> np.ndarray:
+    """Points along x at the given ranges."""
+    return np.column_stack([ranges, np.zeros_like(ranges), np.zeros_like(ranges)])
+
+
+def test_the_rank_is_the_same_for_every_calibration_that_keeps_the_order():
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(2000, 3)) * 15
+    raw = rng.random(2000)
+    rank = range_rank(points, raw)
+    for calibrated in (raw * 65535, raw ** 2.2 + 7, np.log(raw + 1e-6)):
+        np.testing.assert_array_equal(range_rank(points, calibrated), rank)
+    assert rank.min() == 0.0 and rank.max() == 1.0
+    # A range compensation reorders returns only within a band's span of ranges (1.25 x).
+    ranges = np.linalg.norm(points, axis=1)
+    compensated = range_rank(points, raw * (1 + (ranges / 20) ** 2))
+    assert 0 < np.abs(compensated - rank).mean() < 0.05
+
+
+def test_a_point_is_ranked_among_points_of_about_its_own_range_only():
+    # At 2 m the values are 1..3, at 40 m 100..300: each band ranks its own from 0 to 1.
+    points = points_at(np.array([2.0, 2.01, 2.02, 40.0, 40.1, 40.2]))
+    rank = range_rank(points, np.array([1.0, 2.0, 3.0, 100.0, 300.0, 200.0]))
+    np.testing.assert_allclose(rank, [0.0, 0.5, 1.0, 0.0, 1.0, 0.5])
+    assert len(set(range_bands(points))) == 2
+
+
+def test_equal_values_share_their_mean_rank_and_a_lone_point_is_in_the_middle():
+    points = points_at(np.array([5.0, 5.01, 5.02, 5.03, 90.0]))
+    rank = range_rank(points, np.array([1.0, 1.0, 1.0, 4.0, 9.0]))
+    np.testing.assert_allclose(rank, [1 / 3, 1 / 3, 1 / 3, 1.0, 0.5])
+
+
+def test_non_finite_values_rank_lowest():
+    points = points_at(np.array([5.0, 5.01, 5.02]))
+    np.testing.assert_allclose(range_rank(points, np.array([np.nan, 2.0, 1.0])), [0.0, 1.0, 0.5])
+
+
+def test_an_intensity_of_one_value_or_none_says_nothing():
+    assert not usable(None) and not usable(np.zeros(10)) and not usable(np.full(3, np.nan))
+    assert usable(np.array([0.0, 1.0]))
+    with pytest.raises(ValueError, match="shape"):
+        range_rank(points_at(np.ones(3)), np.ones(4))
+
+
+def test_an_npy_scan_takes_its_intensity_from_the_file_beside_it(tmp_path):
+    from model.scan_io import read_scan
+    from model.scan_io.intensity import scan_intensity
+
+    np.save(tmp_path / "scan.npy", np.random.default_rng(0).normal(size=(50, 3)).astype(np.float32))
+    assert scan_intensity(read_scan(tmp_path / "scan.npy")) is None
+    values = np.arange(50, dtype=np.float32)
+    np.save(tmp_path / "scan.intensity.npy", values)
+    np.testing.assert_array_equal(scan_intensity(read_scan(tmp_path / "scan.npy")), values)
+    np.save(tmp_path / "scan.intensity.npy", values[:40])
+    with pytest.raises(ScanInputError, match=r"scan.intensity.npy: expected 50 intensity values"):
+        read_scan(tmp_path / "scan.npy")
+
+
+@pytest.mark.parametrize("name", ["simple.las", "pdal_no-color.ptx", "pdal_test.pts", "pdal_A_B.e57"])
+def test_a_format_with_an_intensity_field_gives_it_in_the_files_point_order(name):
+    from model.scan_io import read_scan
+    from model.scan_io.formats import FORMATS
+    from model.scan_io.intensity import scan_intensity
+
+    scan = read_scan(REAL / name)
+    intensity = scan_intensity(scan)
+    assert intensity is not None and intensity.shape == (len(scan),)
+    columns = FORMATS[scan.format].columns(scan)
+    np.testing.assert_array_equal(intensity, next(v for k, v in columns.items() if k.lower() == "intensity"))
+
+
+def test_a_format_without_intensity_gives_none():
+    from model.scan_io import read_scan
+    from model.scan_io.intensity import scan_intensity
+
+    assert scan_intensity(read_scan(REAL / "tinyCartesianFloatRgb.e57")) is None
+
+
+def glass_scan(seed: int):
+    """A patch of ghosts and a patch of real points side by side whose head scores say nothing
+    (0.5 +- 0.1 in both: a real room behind a pane looks like a ghost in it), but whose ghosts
+    are dim and real points bright among the returns of their range band."""
+    rng = np.random.default_rng(seed)
+    ghosts = rng.uniform([10, 0, 0], [14, 4, 2], (6000, 3))
+    real = rng.uniform([10, 5, 0], [14, 9, 2], (6000, 3))
+    points = np.concatenate([ghosts, real])
+    labels = np.concatenate([np.ones(6000), np.zeros(6000)]).astype(np.uint8)
+    scores = (0.5 + rng.uniform(-0.1, 0.1, 12000)).astype(np.float32)
+    intensity = np.where(labels == 1, rng.uniform(0.0, 0.3, 12000), rng.uniform(0.2, 1.0, 12000))
+    return points, labels, scores, range_rank(points, intensity)
+
+
+def test_a_trained_intensity_vote_tells_dim_ghosts_from_bright_rooms_where_the_scores_cannot():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    points, labels, scores, rank = glass_scan(1)
+    pixels = np.arange(len(points))            # one point a pixel: the pixel columns are the point's own
+    tables = VoxelTables(points, scores, rank=rank)
+    rows, weight = balanced_draw(labels, gated(scores), 8000, rng)
+    feats = vote_features(tables, rows, scores, IntensityTables(pixels, rank))
+    target = torch.from_numpy(np.stack([labels[rows], weight], axis=1).astype(np.float32))
+    head = fit_head(torch.from_numpy(feats), target, 16, 400, rng, lr=3e-3,
+                    head=VoteHead(VOTE_FEATURES + INTENSITY_FEATURES, 16), stage="vote", log=lambda line: None)
+    points, labels, scores, rank = glass_scan(2)   # a scan it did not see
+    voted = vote_scores(head, points, scores, rank=rank, sorted_pixel=np.arange(len(points)))
+    assert point_metrics(labels.astype(bool), voted >= 0.5)["f1"] > 0.9
+    assert point_metrics(labels.astype(bool), scores >= 0.5)["f1"] < 0.75
+
+
+def test_the_intensity_columns_read_the_point_its_voxels_and_its_pixels_returns():
+    # Two points in one 0.1 m voxel, two in another 30 m away; pixels 7 and 9, two returns each.
+    points = np.array([[3.0, 3.0, 3.0], [3.02, 3.02, 3.02], [33.0, 3.0, 3.0], [33.02, 3.02, 3.02]])
+    rank = np.array([0.2, 0.8, 0.4, 0.6], np.float32)
+    scores = np.full(4, 0.5, np.float32)
+    tables = VoxelTables(points, scores, rank=rank)
+    feats = vote_features(tables, np.arange(4), scores, IntensityTables(np.array([7, 7, 9, 9]), rank))
+    assert feats.shape == (4, VOTE_FEATURES + INTENSITY_FEATURES)
+    np.testing.assert_array_equal(feats[:, :VOTE_FEATURES], VoxelTables(points, scores).features(np.arange(4), scores))
+    np.testing.assert_allclose(feats[:, VOTE_FEATURES], rank)                        # own rank
+    np.testing.assert_allclose(feats[:, VOTE_FEATURES + 1], [0.5, 0.5, 0.5, 0.5])    # finest voxel's mean rank
+    pixel = feats[:, -4:]       # nearest return's rank, is the nearest, pixel mean, pixel max
+    np.testing.assert_allclose(pixel, [[0.2, 1, 0.5, 0.8], [0.2, 0, 0.5, 0.8], [0.4, 1, 0.5, 0.6], [0.4, 0, 0.5, 0.6]],
+                               atol=1e-6)
+
+
+def test_a_vote_head_refuses_inputs_of_the_other_kind():
+    points, labels, scores, rank = glass_scan(3)
+    with pytest.raises(ValueError, match="an intensity vote gives"):
+        vote_scores(VoteHead(), points, scores, rank=rank, sorted_pixel=np.arange(len(points)))
+    with pytest.raises(ValueError, match="a geometry vote gives"):
+        vote_scores(VoteHead(VOTE_FEATURES + INTENSITY_FEATURES), points, scores)
+
+
+def test_a_model_file_keeps_its_intensity_vote_and_refuses_one_of_another_width(tmp_path):
+    from model.checkpoint import load_bundle, save_bundle
+    from tests.test_vote import tiny_bundle
+
+    bundle = tiny_bundle(VoteHead(hidden=8))
+    bundle.vote_intensity = VoteHead(VOTE_FEATURES + INTENSITY_FEATURES, 8)
+    save_bundle(bundle, tmp_path / "m.pt")
+    loaded = load_bundle(tmp_path / "m.pt")
+    for a, b in zip(bundle.vote_intensity.state_dict().values(), loaded.vote_intensity.state_dict().values()):
+        assert torch.equal(a, b)
+    bundle.vote_intensity = VoteHead(VOTE_FEATURES + 3, 8)
+    save_bundle(bundle, tmp_path / "odd.pt")
+    with pytest.raises(ScanInputError, match="intensity vote reads 26 features"):
+        load_bundle(tmp_path / "odd.pt")
+
+
+def test_the_intensity_vote_trains_on_the_scans_with_intensity_and_is_calibrated_to_the_models_threshold(tmp_path):
+    from model.checkpoint import load_bundle
+    from model.evaluation import point_metrics
+    from model.inference import predict_cells, score_points
+    from model.synth import ScannerParams, generate_scan
+    from model.training import SampleLoader, load_labelled_intensity
+    from model.vote_training import calibrate_intensity_vote, train_vote
+
+    paths = []
+    for seed, with_intensity in ((7003, True), (7004, False)):
+        scan = generate_scan("office", seed, ScannerParams(step_deg=0.5), randomize_scanner=False)
+        paths.append(tmp_path / f"office_{seed}.npy")
+        np.save(paths[-1], np.column_stack([scan.points, scan.labels]).astype(np.float32))
+        if with_intensity:
+            np.save(tmp_path / f"office_{seed}.intensity.npy", scan.intensity.astype(np.float32))
+    bundle = load_bundle()
+    loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
+    with pytest.raises(ValueError, match="usable intensity"):
+        train_vote(bundle, paths[1:], steps=10, hidden=8, loader=loader, log=lambda line: None, intensity=True)
+    bundle.vote_intensity = train_vote(bundle, paths, steps=60, hidden=8, loader=loader, log=lambda line: None,
+                                       intensity=True)
+    assert bundle.vote_intensity.in_features == VOTE_FEATURES + INTENSITY_FEATURES
+    sample, intensity = loader.load(paths[0]), load_labelled_intensity(paths[0])
+    calibration = calibrate_intensity_vote(bundle, [(sample, intensity), (loader.load(paths[1]), None)])
+    assert calibration["scans"] == 1
+    prob, cell_feats = predict_cells(bundle, sample.prepared)
+    rank = sorted_rank(sample.prepared.layer_map, sample.prepared.points, intensity)
+    scores = score_points(bundle, sample.prepared, prob, cell_feats, "voted", rank)
+    at_threshold = point_metrics(sample.labels.astype(bool), scores >= bundle.pipeline.threshold)["f1"]
+    assert at_threshold == pytest.approx(calibration["best"]["f1"], abs=1e-3)
