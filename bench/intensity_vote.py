@@ -11,9 +11,10 @@ the same window the ghost is much dimmer than the room. Scanners calibrate inten
 (8 or 16 bit, float, range-compensated or not), so the vote would read no raw value, only the
 point's rank among the scan's points of about the same range (model.intensity): invariant to
 any calibration that keeps the order of the values. The columns (model/vote.py, the shipped
-intensity vote's): that rank, per grid of the vote the voxel's mean rank, and the ranks of the
-point's map pixel's returns. Each scan's intensity comes from the synthetic generator's
-NAME.intensity.npy beside it.
+intensity vote's): that rank, per grid of the vote the voxel's mean rank, the ranks of the
+point's map pixel's returns, and the rank of the return nearest its mirror image in its pixel's
+first surface (a ghost's original is brighter than the ghost). Each scan's intensity comes from
+the synthetic generator's NAME.intensity.npy beside it.
 """
 from __future__ import annotations
 
@@ -29,39 +30,9 @@ from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
 from model.inference import predict_cells, refined_sorted_scores
 from model.intensity import sorted_rank
-from model.refinement import MIRROR_MIN_DEPTH, MirrorGeometry, _image_values, reflect_points
-from model.unprojection import sorted_point_layers
 from model.training import SampleLoader, balanced_draw, load_labelled_intensity
 from model.vote import GRIDS, VOTE_FEATURES, IntensityTables, VoxelTables, gated, vote_features
 from model.vote_training import VOTE_POINTS_PER_SCAN
-
-
-def image_rank_columns(prepared, rows: np.ndarray, rank: np.ndarray) -> np.ndarray:
-    """For rows behind their pixel's first surface: reflected in that surface's plane as the
-    refinement head's mirror columns do (version 2), the rank of the return nearest the image
-    (a ghost's original is brighter than the ghost), the row's rank minus it, and the squashed
-    gap to it (model.refinement). Zeros for the other rows and where no return is near."""
-    layer_map = prepared.layer_map
-    geometry = MirrorGeometry.of(prepared, 2)
-    layers = sorted_point_layers(layer_map, rows)
-    depth = layers.range - layer_map.t_min.reshape(-1)[layers.pixel]
-    behind = np.flatnonzero(depth > MIRROR_MIN_DEPTH)
-    columns = np.zeros((rows.size, 4), np.float32)
-    if behind.size:
-        pix = layers.pixel[behind]
-        image = reflect_points(prepared.points[rows[behind]].astype(np.float64), geometry.surface[pix],
-                               geometry.normals[pix])
-        values = _image_values(layer_map, geometry, image, nearest_cell=True)
-        cell = values[-1]
-        found = cell >= 0
-        input_rank = np.zeros(layer_map.projection.kept.size, np.float32)
-        input_rank[layer_map.order] = rank
-        image_rank = np.where(found, input_rank[layer_map.index.reshape(-1)[np.maximum(cell, 0)]], 0.0)
-        columns[behind, 0] = found
-        columns[behind, 1] = image_rank
-        columns[behind, 2] = np.where(found, rank[rows[behind]] - image_rank, 0.0)
-        columns[behind, 3] = values[2]
-    return columns
 
 
 def scan_rows(bundle, loader, path: Path, rng) -> dict[str, np.ndarray]:
@@ -78,10 +49,11 @@ def scan_rows(bundle, loader, path: Path, rng) -> dict[str, np.ndarray]:
         rows, weight = balanced_draw(labels, gated(scores), VOTE_POINTS_PER_SCAN, rng)
     rank = sorted_rank(layer_map, prepared.points, load_labelled_intensity(path))
     tables = VoxelTables(prepared.points, scores, rank=rank)
-    feats = vote_features(tables, rows, scores, IntensityTables(layer_map.sorted_pixel, rank))
+    feats = vote_features(tables, rows, scores, IntensityTables.of(prepared, rank))
     own_and_voxels = VOTE_FEATURES + 1 + len(GRIDS)
+    pixel = own_and_voxels + 4
     groups = {"shipped": feats[:, :VOTE_FEATURES], "intensity": feats[:, VOTE_FEATURES:own_and_voxels],
-              "pixel": feats[:, own_and_voxels:], "image": image_rank_columns(prepared, rows, rank)}
+              "pixel": feats[:, own_and_voxels:pixel], "image": feats[:, pixel:]}
     groups["label"] = labels[rows].astype(np.float32)
     groups["weight"] = np.ones(rows.size) if weight is None else weight
     groups["virtual_left_out"] = np.array([labels.sum() - labels[rows].sum()])

@@ -9,7 +9,7 @@ import torch
 from model.checkpoint import ModelBundle
 from model.prepare import PreparedMap, batch_csr
 from model.refinement import MapTables, MirrorGeometry, point_features
-from model.vote import vote_scores
+from model.vote import IntensityTables, vote_scores
 from model.unprojection import (
     scatter_to_input, sorted_point_layers, unproject_eq5, unproject_nearest_sampled)
 
@@ -105,8 +105,7 @@ def voted_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, refined: np.
     """The vote over the head's scores (sorted order): the intensity vote where the scan has a
     usable intensity (`rank`) and the bundle one, else the geometry vote."""
     if rank is not None and bundle.vote_intensity is not None:
-        return vote_scores(bundle.vote_intensity, prepared.points, refined, in_place, rank,
-                           prepared.layer_map.sorted_pixel)
+        return vote_scores(bundle.vote_intensity, prepared.points, refined, in_place, IntensityTables.of(prepared, rank))
     return vote_scores(bundle.vote, prepared.points, refined, in_place)
 
 

@@ -23,6 +23,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from model.refinement import MIRROR_MIN_DEPTH, MirrorGeometry, _image_values, reflect_points
+from model.unprojection import sorted_point_layers
+
 # Every grid's voxel is a power-of-two multiple of BASE_VOXEL_M, so a point's cell on any grid
 # is its integer cell on the base grid shifted right: one float floor per point for all ten grids.
 BASE_VOXEL_M = 0.05
@@ -32,8 +35,8 @@ GRID_SHIFTS = (0.0, 0.5)                  # in voxels
 GRIDS = tuple((level, shift) for level in VOXEL_LEVELS for shift in GRID_SHIFTS)
 VOTE_FEATURES = 3 + 2 * len(GRIDS)
 # The intensity vote's further inputs (IntensityTables): the point's intensity rank, its voxel's
-# mean rank on each grid, and four columns of its map pixel's returns.
-INTENSITY_FEATURES = 1 + len(GRIDS) + 4
+# mean rank on each grid, four columns of its map pixel's returns and four of its mirror image's.
+INTENSITY_FEATURES = 1 + len(GRIDS) + 4 + 4
 # Points whose own score is below this keep it: far below any threshold validation chooses
 # (0.3-0.5). Gating on the highest voxel mean around a point instead sent 2.5 times as many points
 # through the vote for the same pooled F1 to four decimals (validation and test, docs/RESULTS.md).
@@ -128,16 +131,53 @@ class VoxelTables:
         return feats
 
 
+class ImageRanks:
+    """A ghost's original is brighter than the ghost: for a point behind its pixel's first surface,
+    the rank of the return nearest the point's mirror image in that surface's plane (where the
+    refinement head's mirror columns look, model/refinement.py, version 2)."""
+
+    def __init__(self, prepared, rank: np.ndarray):
+        layer_map = prepared.layer_map
+        self.prepared, self.rank = prepared, np.asarray(rank, dtype=np.float32)
+        self.geometry = MirrorGeometry.of(prepared, 2)
+        # Ranks by input point, so a map cell's sampled point (layer_map.index) has one.
+        self.input_rank = np.zeros(layer_map.projection.kept.size, np.float32)
+        self.input_rank[layer_map.order] = self.rank
+
+    def columns(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 4): a return lies near the image, its rank, the row's rank minus it, and the
+        gap to it squashed at 0.25 m; zeros for first returns and where no return is near."""
+        layer_map = self.prepared.layer_map
+        layers = sorted_point_layers(layer_map, rows)
+        depth = layers.range - layer_map.t_min.reshape(-1)[layers.pixel]
+        behind = np.flatnonzero(depth > MIRROR_MIN_DEPTH)
+        out = np.zeros((rows.size, 4), np.float32)
+        if behind.size:
+            pix = layers.pixel[behind]
+            image = reflect_points(self.prepared.points[rows[behind]].astype(np.float64),
+                                   self.geometry.surface[pix], self.geometry.normals[pix])
+            values = _image_values(layer_map, self.geometry, image, nearest_cell=True)
+            cell = values[-1]
+            found = cell >= 0
+            image_rank = np.where(found, self.input_rank[layer_map.index.reshape(-1)[np.maximum(cell, 0)]], 0.0)
+            out[behind, 0] = found
+            out[behind, 1] = image_rank
+            out[behind, 2] = np.where(found, self.rank[rows[behind]] - image_rank, 0.0)
+            out[behind, 3] = values[2]
+        return out
+
+
 class IntensityTables:
     """The intensity evidence around each point (model/intensity.py's rank within its range band):
-    a ghost seen in glass is dimmer than the room behind the same pane, and a region of them
-    dimmer than the real surfaces around it. The voxels' mean ranks come from VoxelTables (the
-    same buckets); here, per map pixel, the rank of its nearest return, its mean and highest rank."""
+    a ghost seen in glass is dimmer than the room behind the same pane, a region of them dimmer
+    than the real surfaces around it, and each dimmer than its original. The voxels' mean ranks
+    come from VoxelTables (the same buckets); here, per map pixel, the rank of its nearest return,
+    its mean and highest rank, and the mirror images' ranks (ImageRanks)."""
 
-    def __init__(self, sorted_pixel: np.ndarray, rank: np.ndarray):
+    def __init__(self, sorted_pixel: np.ndarray, rank: np.ndarray, images: ImageRanks):
         if rank.shape != sorted_pixel.shape:
             raise ValueError("rank and sorted_pixel need one value per point")
-        self.rank = np.asarray(rank, dtype=np.float32)
+        self.rank, self.images = np.asarray(rank, dtype=np.float32), images
         # Points are sorted by (pixel, range): a pixel's returns are one run, its first the nearest.
         self.is_first = np.ones(len(rank), bool)
         self.is_first[1:] = sorted_pixel[1:] != sorted_pixel[:-1]
@@ -148,20 +188,26 @@ class IntensityTables:
             self.pixel_mean = (np.add.reduceat(self.rank, self.first, dtype=np.float64) / run_size).astype(np.float32)
             self.pixel_max = np.maximum.reduceat(self.rank, self.first)
 
+    @classmethod
+    def of(cls, prepared, rank: np.ndarray) -> "IntensityTables":
+        """For a prepared map and its points' ranks (sorted order)."""
+        return cls(prepared.layer_map.sorted_pixel, rank, ImageRanks(prepared, rank))
+
 
 def vote_features(tables: VoxelTables, rows: np.ndarray, scores: np.ndarray,
                   brightness: IntensityTables | None = None) -> np.ndarray:
     """What a vote head reads for `rows`: VoxelTables' VOTE_FEATURES; for an intensity vote
     (tables with ranks, and `brightness`) INTENSITY_FEATURES more: the rows' rank, per grid the
-    voxel's mean rank, then the rank of the pixel's nearest return, whether the row is that
-    return, the pixel's mean and highest rank."""
+    voxel's mean rank, the rank of the pixel's nearest return, whether the row is that return,
+    the pixel's mean and highest rank, then ImageRanks' four columns."""
     feats = tables.features(rows, scores)
     if brightness is None:
         return feats
     run = brightness.run[rows]
     return np.column_stack([feats[:, :VOTE_FEATURES], brightness.rank[rows], feats[:, VOTE_FEATURES:],
                             brightness.rank[brightness.first[run]], brightness.is_first[rows].astype(np.float32),
-                            brightness.pixel_mean[run], brightness.pixel_max[run]]).astype(np.float32, copy=False)
+                            brightness.pixel_mean[run], brightness.pixel_max[run],
+                            brightness.images.columns(rows)]).astype(np.float32, copy=False)
 
 
 def gated(scores: np.ndarray) -> np.ndarray:
@@ -185,12 +231,13 @@ class VoteHead(nn.Module):
 
 @torch.inference_mode()
 def vote_scores(head: VoteHead, points: np.ndarray, scores: np.ndarray, in_place: bool = False,
-                rank: np.ndarray | None = None, sorted_pixel: np.ndarray | None = None) -> np.ndarray:
+                brightness: IntensityTables | None = None) -> np.ndarray:
     """The voted score of every point (same order as `points` and `scores`). `in_place`: written
     over `scores` (float32), which saves a copy of 40 MB at 10M points: each chunk reads its own
-    rows' scores before writing them, and the tables are built before any chunk runs. With `rank`
-    (model/intensity.py, in the same order) and the map's `sorted_pixel` the head is an intensity
-    vote and reads IntensityTables' columns too."""
+    rows' scores before writing them, and the tables are built before any chunk runs. With
+    `brightness` (IntensityTables of the map whose sorted points `points` are) the head is an
+    intensity vote and reads its columns too."""
+    rank = None if brightness is None else brightness.rank
     if in_place and scores.dtype != np.float32:
         raise ValueError("in-place voting needs float32 scores")
     expected = VOTE_FEATURES + (INTENSITY_FEATURES if rank is not None else 0)
@@ -203,7 +250,6 @@ def vote_scores(head: VoteHead, points: np.ndarray, scores: np.ndarray, in_place
         return out
     workers = max(1, torch.get_num_threads())     # the cores the process owns (model.clean.set_cpu_threads)
     tables = VoxelTables(points, scores, workers, rank)
-    brightness = None if rank is None else IntensityTables(sorted_pixel, rank)
 
     def vote_chunk(start: int) -> None:           # chunks write disjoint rows of `out`
         chunk = rows[start:start + VOTE_CHUNK]

@@ -42,7 +42,7 @@ def vote_data(bundle: ModelBundle, paths: list[Path], points_per_scan: int, rng:
         point_labels = sample.labels[prepared.layer_map.order]
         chosen, weight = balanced_draw(point_labels, gated(scores), points_per_scan, rng)
         tables = VoxelTables(prepared.points, scores, rank=rank)
-        brightness = None if rank is None else IntensityTables(prepared.layer_map.sorted_pixel, rank)
+        brightness = None if rank is None else IntensityTables.of(prepared, rank)
         feats = vote_features(tables, chosen, scores, brightness)
         return feats, np.stack([point_labels[chosen], weight], axis=1)
 

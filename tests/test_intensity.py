@@ -8,8 +8,8 @@ from model.errors import ScanInputError
 from model.evaluation import point_metrics
 from model.intensity import range_bands, range_rank, sorted_rank, usable
 from model.training import balanced_draw, fit_head
-from model.vote import (INTENSITY_FEATURES, VOTE_FEATURES, IntensityTables, VoteHead, VoxelTables, gated, vote_features,
-                        vote_scores)
+from model.vote import (INTENSITY_FEATURES, VOTE_FEATURES, ImageRanks, IntensityTables, VoteHead, VoxelTables, gated,
+                        vote_features, vote_scores)
 from tests.conftest import real_fixtures_dir
 
 REAL = real_fixtures_dir()
@@ -94,33 +94,44 @@ def test_a_format_without_intensity_gives_none():
     assert scan_intensity(read_scan(REAL / "tinyCartesianFloatRgb.e57")) is None
 
 
+def prepared_map(points: np.ndarray):
+    from model.config import PipelineConfig
+    from model.network import NetworkConfig
+    from model.prepare import prepare
+
+    return prepare(points, PipelineConfig(height=64, width=128, normals="gradient"),
+                   NetworkConfig.preset("cpu").path_levels)
+
+
 def glass_scan(seed: int):
     """A patch of ghosts and a patch of real points side by side whose head scores say nothing
     (0.5 +- 0.1 in both: a real room behind a pane looks like a ghost in it), but whose ghosts
-    are dim and real points bright among the returns of their range band."""
+    are dim and real points bright among the returns of their range band. In the map's sorted
+    order, with the map."""
     rng = np.random.default_rng(seed)
     ghosts = rng.uniform([10, 0, 0], [14, 4, 2], (6000, 3))
     real = rng.uniform([10, 5, 0], [14, 9, 2], (6000, 3))
     points = np.concatenate([ghosts, real])
     labels = np.concatenate([np.ones(6000), np.zeros(6000)]).astype(np.uint8)
-    scores = (0.5 + rng.uniform(-0.1, 0.1, 12000)).astype(np.float32)
     intensity = np.where(labels == 1, rng.uniform(0.0, 0.3, 12000), rng.uniform(0.2, 1.0, 12000))
-    return points, labels, scores, range_rank(points, intensity)
+    prepared = prepared_map(points)
+    order = prepared.layer_map.order
+    scores = (0.5 + rng.uniform(-0.1, 0.1, order.size)).astype(np.float32)
+    return prepared, labels[order], scores, sorted_rank(prepared.layer_map, prepared.points, intensity)
 
 
 def test_a_trained_intensity_vote_tells_dim_ghosts_from_bright_rooms_where_the_scores_cannot():
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
-    points, labels, scores, rank = glass_scan(1)
-    pixels = np.arange(len(points))            # one point a pixel: the pixel columns are the point's own
-    tables = VoxelTables(points, scores, rank=rank)
+    prepared, labels, scores, rank = glass_scan(1)
+    tables = VoxelTables(prepared.points, scores, rank=rank)
     rows, weight = balanced_draw(labels, gated(scores), 8000, rng)
-    feats = vote_features(tables, rows, scores, IntensityTables(pixels, rank))
+    feats = vote_features(tables, rows, scores, IntensityTables.of(prepared, rank))
     target = torch.from_numpy(np.stack([labels[rows], weight], axis=1).astype(np.float32))
     head = fit_head(torch.from_numpy(feats), target, 16, 400, rng, lr=3e-3,
                     head=VoteHead(VOTE_FEATURES + INTENSITY_FEATURES, 16), stage="vote", log=lambda line: None)
-    points, labels, scores, rank = glass_scan(2)   # a scan it did not see
-    voted = vote_scores(head, points, scores, rank=rank, sorted_pixel=np.arange(len(points)))
+    prepared, labels, scores, rank = glass_scan(2)   # a scan it did not see
+    voted = vote_scores(head, prepared.points, scores, brightness=IntensityTables.of(prepared, rank))
     assert point_metrics(labels.astype(bool), voted >= 0.5)["f1"] > 0.9
     assert point_metrics(labels.astype(bool), scores >= 0.5)["f1"] < 0.75
 
@@ -131,22 +142,44 @@ def test_the_intensity_columns_read_the_point_its_voxels_and_its_pixels_returns(
     rank = np.array([0.2, 0.8, 0.4, 0.6], np.float32)
     scores = np.full(4, 0.5, np.float32)
     tables = VoxelTables(points, scores, rank=rank)
-    feats = vote_features(tables, np.arange(4), scores, IntensityTables(np.array([7, 7, 9, 9]), rank))
+    images = ImageRanks(prepared_map(points), rank)
+    feats = vote_features(tables, np.arange(4), scores, IntensityTables(np.array([7, 7, 9, 9]), rank, images))
     assert feats.shape == (4, VOTE_FEATURES + INTENSITY_FEATURES)
     np.testing.assert_array_equal(feats[:, :VOTE_FEATURES], VoxelTables(points, scores).features(np.arange(4), scores))
     np.testing.assert_allclose(feats[:, VOTE_FEATURES], rank)                        # own rank
     np.testing.assert_allclose(feats[:, VOTE_FEATURES + 1], [0.5, 0.5, 0.5, 0.5])    # finest voxel's mean rank
-    pixel = feats[:, -4:]       # nearest return's rank, is the nearest, pixel mean, pixel max
+    pixel = feats[:, -8:-4]     # nearest return's rank, is the nearest, pixel mean, pixel max
     np.testing.assert_allclose(pixel, [[0.2, 1, 0.5, 0.8], [0.2, 0, 0.5, 0.8], [0.4, 1, 0.5, 0.6], [0.4, 0, 0.5, 0.6]],
                                atol=1e-6)
 
 
+def test_a_ghosts_image_column_carries_the_rank_of_its_original():
+    from tests.conftest import mirror_room
+
+    points, labels = mirror_room()             # a box, and its copy behind a mirror wall at x = 8
+    prepared = prepared_map(points)
+    order = prepared.layer_map.order
+    sorted_labels = labels[order]
+    box = np.flatnonzero((points[order, 0] > 1.9) & (points[order, 0] < 4.1) & (sorted_labels == 0))
+    rank = np.full(order.size, 0.5, np.float32)
+    rank[box] = 0.9                            # the real box bright, its ghost dim
+    rank[sorted_labels == 1] = 0.1
+    ghosts = np.flatnonzero(sorted_labels == 1)
+    columns = ImageRanks(prepared, rank).columns(ghosts)
+    found = columns[:, 0] == 1
+    assert found.mean() > 0.8                  # behind the wall, with a return near the image
+    assert np.median(columns[found, 1]) == pytest.approx(0.9)          # the original's rank
+    assert np.median(columns[found, 2]) == pytest.approx(0.1 - 0.9)    # the ghost is dimmer
+    first_returns = np.flatnonzero(prepared.layer_map.sorted_pixel != np.roll(prepared.layer_map.sorted_pixel, 1))
+    np.testing.assert_array_equal(ImageRanks(prepared, rank).columns(first_returns), 0)
+
+
 def test_a_vote_head_refuses_inputs_of_the_other_kind():
-    points, labels, scores, rank = glass_scan(3)
+    prepared, labels, scores, rank = glass_scan(3)
     with pytest.raises(ValueError, match="an intensity vote gives"):
-        vote_scores(VoteHead(), points, scores, rank=rank, sorted_pixel=np.arange(len(points)))
+        vote_scores(VoteHead(), prepared.points, scores, brightness=IntensityTables.of(prepared, rank))
     with pytest.raises(ValueError, match="a geometry vote gives"):
-        vote_scores(VoteHead(VOTE_FEATURES + INTENSITY_FEATURES), points, scores)
+        vote_scores(VoteHead(VOTE_FEATURES + INTENSITY_FEATURES), prepared.points, scores)
 
 
 def test_a_model_file_keeps_its_intensity_vote_and_refuses_one_of_another_width(tmp_path):
