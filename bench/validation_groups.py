@@ -31,7 +31,7 @@ from model.training import SampleLoader, load_labelled_intensity
 def group_figures(model: Path, groups: list[tuple[str, list[Path]]], intensity: bool = True) -> dict:
     bundle = load_bundle(model).eval()
     loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
-    intensity = intensity and bundle.vote_intensity is not None
+    intensity = intensity and bundle.reads_intensity()
     figures = {"model": bundle.name, "rule": bundle.pipeline.unprojection, "threshold": bundle.pipeline.threshold,
                "intensity": intensity, "groups": {}}
     for name, paths in groups:

@@ -31,13 +31,20 @@ class ModelBundle:
     # The vote for scans with intensity: the same inputs and the intensity's (model/vote.py,
     # IntensityTables); "voted" takes it where the scan's intensity is usable, else `vote`.
     vote_intensity: VoteHead | None = None
+    # A refinement head for scans with intensity (it reads model.vote.IntensityTables.head_columns
+    # too); where present, the intensity vote re-judges its scores.
+    refinement_intensity: RefinementHead | None = None
 
     def eval(self) -> "ModelBundle":
         self.network.eval()
-        for head in (self.refinement, self.vote, self.vote_intensity):
+        for head in (self.refinement, self.vote, self.vote_intensity, self.refinement_intensity):
             if head is not None:
                 head.eval()
         return self
+
+    def reads_intensity(self) -> bool:
+        """Whether any head of this model reads a scan's intensity."""
+        return self.vote_intensity is not None or self.refinement_intensity is not None
 
     def available_rules(self) -> tuple[str, ...]:
         """The unprojection rules this file's heads allow: the cell rules always, "refined" with a
@@ -82,10 +89,9 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
         "pipeline": bundle.pipeline.model_dump(),
         "network_config": bundle.network.config.model_dump(),
         "network": bundle.network.state_dict(),
-        "refinement": None if bundle.refinement is None else {
-            "in_features": bundle.refinement.in_features, "mirror": bundle.refinement.mirror,
-            "hidden": bundle.refinement.hidden, "activation": bundle.refinement.activation,
-            "state": bundle.refinement.state_dict()},
+        "refinement": _refinement_payload(bundle.refinement),
+        # Absent from files before it existed (vpr-cpu-v11 has none).
+        "refinement_intensity": _refinement_payload(bundle.refinement_intensity),
         # Absent from files before vpr-cpu-v10, which load with no vote head.
         "vote": None if bundle.vote is None else {
             "in_features": bundle.vote.in_features, "hidden": bundle.vote.hidden, "state": bundle.vote.state_dict()},
@@ -121,22 +127,35 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
         raise ScanInputError(f"{path} is not a vpr model file (expected format {FORMAT})")
     network = VirtualPointNet(NetworkConfig(**payload["network_config"]))
     network.load_state_dict(payload["network"])
-    refinement = None
-    if payload["refinement"] is not None:
-        mirror = int(payload["refinement"].get("mirror", 0))
-        if mirror and mirror not in MIRROR_COLUMNS:
-            raise ScanInputError(f"{path}: its refinement head reads mirror features of version {mirror}, which "
-                                 f"this vpr does not know (it knows {sorted(MIRROR_COLUMNS)}); update vpr")
-        refinement = RefinementHead(payload["refinement"]["in_features"], mirror=mirror,
-                                    hidden=payload["refinement"].get("hidden", 48),   # 48 before it was kept
-                                    activation=payload["refinement"].get("activation", "gelu"))
-        refinement.load_state_dict(payload["refinement"]["state"])
+    refinement = _refinement_head(path, payload["refinement"])
+    refinement_intensity = _refinement_head(path, payload.get("refinement_intensity"))
     vote = _vote_head(path, payload.get("vote"), VOTE_FEATURES, "vote head")
     vote_intensity = _vote_head(path, payload.get("vote_intensity"), VOTE_FEATURES + INTENSITY_FEATURES,
                                 "intensity vote")
     return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),
-                       sha256=file_sha256(path), vote=vote, vote_intensity=vote_intensity).eval()
+                       sha256=file_sha256(path), vote=vote, vote_intensity=vote_intensity,
+                       refinement_intensity=refinement_intensity).eval()
+
+
+def _refinement_payload(head: RefinementHead | None) -> dict | None:
+    return None if head is None else {
+        "in_features": head.in_features, "mirror": head.mirror, "hidden": head.hidden,
+        "activation": head.activation, "intensity": head.intensity, "state": head.state_dict()}
+
+
+def _refinement_head(path: Path, saved: dict | None) -> RefinementHead | None:
+    if saved is None:
+        return None
+    mirror = int(saved.get("mirror", 0))
+    if mirror and mirror not in MIRROR_COLUMNS:
+        raise ScanInputError(f"{path}: its refinement head reads mirror features of version {mirror}, which "
+                             f"this vpr does not know (it knows {sorted(MIRROR_COLUMNS)}); update vpr")
+    head = RefinementHead(saved["in_features"], mirror=mirror,
+                          hidden=saved.get("hidden", 48),   # 48 before it was kept
+                          activation=saved.get("activation", "gelu"), intensity=saved.get("intensity", False))
+    head.load_state_dict(saved["state"])
+    return head
 
 
 def _vote_head(path: Path, saved: dict | None, features: int, what: str) -> VoteHead | None:

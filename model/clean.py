@@ -54,7 +54,7 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     prob, cell_feats = predict_cells(bundle, prepared)
     t1 = time.perf_counter()
     say("unprojecting labels to the points")
-    rank = sorted_rank(prepared.layer_map, prepared.points, intensity) if bundle.vote_intensity is not None else None
+    rank = sorted_rank(prepared.layer_map, prepared.points, intensity) if bundle.reads_intensity() else None
     scores = score_points(bundle, prepared, prob, cell_feats, rank=rank)
     t2 = time.perf_counter()
     timings.update(inference=t1 - t0, unprojection=t2 - t1)
@@ -179,7 +179,7 @@ def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None =
 def file_intensity(scan, bundle: ModelBundle) -> np.ndarray | None:
     """The scan's intensity where the model reads it (it has an intensity vote), else None:
     reading a format's fields costs time and memory for nothing otherwise."""
-    if bundle.vote_intensity is None:
+    if not bundle.reads_intensity():
         return None
     from model.scan_io.intensity import scan_intensity
 

@@ -57,20 +57,21 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     """The probability of being virtual for every input point, in input order (rule: the bundle's
     unprojection unless given; "refined" needs a bundle with a refinement head, "voted" one with
     a refinement head and a vote head). `rank`: the points' intensity ranks in the map's sorted
-    order (model.intensity.sorted_rank), read by the bundle's intensity vote if it has one."""
+    order (model.intensity.sorted_rank), read by the bundle's intensity heads if it has any."""
     rule = rule or bundle.pipeline.unprojection
     layer_map = prepared.layer_map
     if rule == "eq5":
         return unproject_eq5(layer_map, prob)
     if rule == "nearest_sampled":
         return unproject_nearest_sampled(layer_map, prob)
+    brightness = intensity_tables(bundle, prepared, rank)
     if rule == "refined":
-        return scatter_to_input(layer_map, refined_sorted_scores(bundle, prepared, prob, cell_feats))
+        return scatter_to_input(layer_map, refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness))
     if rule == "voted":
         if bundle.vote is None:
             raise ValueError(f"model {bundle.name!r} has no vote head; use refined, eq5 or nearest_sampled")
-        refined = refined_sorted_scores(bundle, prepared, prob, cell_feats)
-        return scatter_to_input(layer_map, voted_sorted_scores(bundle, prepared, refined, rank, in_place=True))
+        refined = refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness)
+        return scatter_to_input(layer_map, voted_sorted_scores(bundle, prepared, refined, brightness, in_place=True))
     raise ValueError(f"unknown unprojection rule {rule!r}")
 
 
@@ -82,13 +83,14 @@ def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     wanted = {rule: rule or bundle.pipeline.unprojection for rule in rules}
     share = ({"refined", "voted"} <= set(wanted.values()) and bundle.refinement is not None
              and bundle.vote is not None)
-    refined = refined_sorted_scores(bundle, prepared, prob, cell_feats) if share else None
+    brightness = intensity_tables(bundle, prepared, rank) if share else None
+    refined = refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness) if share else None
     out = {}
     for key, rule in wanted.items():
         if refined is not None and rule == "refined":
             out[key] = scatter_to_input(prepared.layer_map, refined)
         elif refined is not None and rule == "voted":
-            out[key] = scatter_to_input(prepared.layer_map, voted_sorted_scores(bundle, prepared, refined, rank))
+            out[key] = scatter_to_input(prepared.layer_map, voted_sorted_scores(bundle, prepared, refined, brightness))
         else:
             out[key] = score_points(bundle, prepared, prob, cell_feats, rule, rank)
     return out
@@ -96,31 +98,43 @@ def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
 
 def reads_intensity(bundle: ModelBundle, rank: np.ndarray | None, rule: str | None = None) -> bool:
     """Whether scoring with `rule` (the bundle's own unless given) reads the scan's intensity."""
-    return ((rule or bundle.pipeline.unprojection) == "voted" and rank is not None
-            and bundle.vote_intensity is not None)
+    rule = rule or bundle.pipeline.unprojection
+    return rank is not None and ((rule == "voted" and bundle.vote_intensity is not None)
+                                 or (rule in ("refined", "voted") and bundle.refinement_intensity is not None))
+
+
+def intensity_tables(bundle: ModelBundle, prepared: PreparedMap, rank: np.ndarray | None) -> IntensityTables | None:
+    """The intensity evidence of a map for the bundle's intensity heads, or None where the scan's
+    intensity says nothing (`rank` None) or the bundle has no such head."""
+    if rank is None or not bundle.reads_intensity():
+        return None
+    return IntensityTables.of(prepared, rank)
 
 
 def voted_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, refined: np.ndarray,
-                        rank: np.ndarray | None, in_place: bool = False) -> np.ndarray:
+                        brightness: IntensityTables | None, in_place: bool = False) -> np.ndarray:
     """The vote over the head's scores (sorted order): the intensity vote where the scan has a
-    usable intensity (`rank`) and the bundle one, else the geometry vote."""
-    if rank is not None and bundle.vote_intensity is not None:
-        return vote_scores(bundle.vote_intensity, prepared.points, refined, in_place, IntensityTables.of(prepared, rank))
+    usable intensity (`brightness`) and the bundle one, else the geometry vote."""
+    if brightness is not None and bundle.vote_intensity is not None:
+        return vote_scores(bundle.vote_intensity, prepared.points, refined, in_place, brightness)
     return vote_scores(bundle.vote, prepared.points, refined, in_place)
 
 
 def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
-                          cell_feats: np.ndarray) -> np.ndarray:
-    """The refinement head's score of every kept point, in the map's sorted order."""
+                          cell_feats: np.ndarray, brightness: IntensityTables | None = None) -> np.ndarray:
+    """The refinement head's score of every kept point, in the map's sorted order: the head that
+    reads the intensity where `brightness` is given and the bundle has one."""
     layer_map = prepared.layer_map
     if bundle.refinement is None:
         raise ValueError(f"model {bundle.name!r} has no refinement head; use eq5 or nearest_sampled")
+    head = bundle.refinement_intensity if brightness is not None and bundle.refinement_intensity else bundle.refinement
+    brightness = brightness if head.intensity else None
     # Only points near a likely ghost go through the head: a point whose pixel and eight
     # neighbours have no cell at REFINE_GATE or above keeps that neighbourhood's highest cell
     # probability as its score (below the gate, so below any sensible threshold). Most of
     # a scan is such points, and the head's ~50 features a point are what it costs.
     tables = MapTables.of(prob)
-    mirror = MirrorGeometry.of(prepared, bundle.refinement.mirror) if bundle.refinement.mirror else None
+    mirror = MirrorGeometry.of(prepared, head.mirror) if head.mirror else None
     nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
     sorted_scores = nearby[layer_map.sorted_pixel]
     candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
@@ -130,9 +144,9 @@ def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.n
     def score_chunk(start: int) -> None:
         positions = candidates[start:start + REFINE_CHUNK]
         feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables,
-                               mirror)
+                               mirror, brightness)
         with torch.inference_mode():
-            sorted_scores[positions] = torch.sigmoid(bundle.refinement(torch.from_numpy(feats))).numpy()
+            sorted_scores[positions] = torch.sigmoid(head(torch.from_numpy(feats))).numpy()
 
     starts = range(0, candidates.size, REFINE_CHUNK)
     workers = max(1, min(refinement_workers(), len(starts)))

@@ -37,6 +37,9 @@ GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
 MIRROR_COLUMNS = {1: 4, 2: 5, 3: 11}
 MIRROR_VERSION = 2            # what heads are trained with now
 MIRROR_FEATURES = MIRROR_COLUMNS[MIRROR_VERSION]
+# What a head that reads the intensity gets (model.vote.IntensityTables.head_columns): the point's
+# rank, its pixel's nearest return's and mean rank, and its mirror image's four columns.
+HEAD_INTENSITY_FEATURES = 7
 # A return less than this behind its pixel's first one is taken as the same surface (as the ray
 # paths' min_span): it has no mirror image to look for.
 MIRROR_MIN_DEPTH = 0.5
@@ -240,14 +243,15 @@ def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray
 
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
                    cell_features: np.ndarray | None = None, tables: MapTables | None = None,
-                   mirror: MirrorGeometry | None = None) -> np.ndarray:
-    """(M, GEOMETRY_FEATURES [+ MIRROR_FEATURES] + C) float32 features for the kept points, in the
-    map's sorted order (a transposed view of a feature-major array).
+                   mirror: MirrorGeometry | None = None, brightness=None) -> np.ndarray:
+    """(M, GEOMETRY_FEATURES [+ MIRROR_FEATURES] [+ HEAD_INTENSITY_FEATURES] + C) float32 features
+    for the kept points, in the map's sorted order (a transposed view of a feature-major array).
 
     `prob` is (L, H, W); `cell_features` (T, H, W, C) the network's last tokens (T = L / layer
     group: a point reads the token of its nearest sampled layer), or None; `tables` the map's
     MapTables (computed here when not given); `mirror` the map's MirrorGeometry, for heads that
-    read `mirror_columns` (None: heads trained before them).
+    read `mirror_columns` (None: heads trained before them); `brightness` the map's
+    model.vote.IntensityTables, for a head that reads the intensity (its `head_columns`).
     """
     tables = tables or MapTables.of(prob)
     num_layers, h, w = prob.shape
@@ -293,6 +297,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
                     ok * _clip_gap(flat_rng.take(nb) - rng)]
     if mirror is not None:
         columns += mirror_columns(layer_map, layers, mirror)
+    if brightness is not None:
+        columns += list(brightness.head_columns(layers.position).T)
     extra = 0 if cell_features is None else cell_features.shape[-1]
     # Filled feature-major (each column a contiguous row) and handed over transposed: stacking
     # 40-odd columns point-major is a strided copy that cost more than computing them.
@@ -316,8 +322,10 @@ ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU}
 class RefinementHead(nn.Module):
     """A small MLP over `point_features`: per-point logit of being virtual."""
 
-    def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0, activation: str = "gelu"):
+    def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0, activation: str = "gelu",
+                 intensity: bool = False):
         super().__init__()
+        self.intensity = bool(intensity)    # reads HEAD_INTENSITY_FEATURES after the mirror columns
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}")
         self.in_features, self.hidden, self.activation = in_features, hidden, activation

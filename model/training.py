@@ -386,21 +386,31 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
                     points_per_scan: int, rng: np.random.Generator,
                     loader: SampleLoader | None = None,
                     progress: Progress | None = None,
-                    mirror: int = MIRROR_VERSION) -> tuple[torch.Tensor, torch.Tensor]:
+                    mirror: int = MIRROR_VERSION, intensity: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
     """Point features, labels and weights from the frozen network, `points_per_scan` points a scan
     at most: up to half of them virtual and the rest real, each class drawn uniformly and weighted
     by (its points in the scan) / (points drawn), so the weighted sample has the scan's true class
-    balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time."""
+    balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time. With
+    `intensity` the features of a head that reads it, from the scans that carry intensity only."""
+    from model.intensity import sorted_rank
+    from model.vote import IntensityTables
+
     bundle = ModelBundle("refinement", pipeline, network).eval()
 
     def draw(sample: Sample, path: Path) -> tuple[np.ndarray, np.ndarray]:
-        prob, cell_feats = predict_cells(bundle, sample.prepared)
         layer_map = sample.prepared.layer_map
+        brightness = None
+        if intensity:
+            rank = sorted_rank(layer_map, sample.prepared.points, load_labelled_intensity(path))
+            if rank is None:
+                return np.zeros((0, 0), np.float32), np.zeros((0, 2))
+            brightness = IntensityTables.of(sample.prepared, rank)
+        prob, cell_feats = predict_cells(bundle, sample.prepared)
         point_labels = sample.labels[layer_map.order]
         chosen, weight = balanced_draw(point_labels, np.arange(point_labels.size), points_per_scan, rng)
         # A point's features depend on the map and on it alone: only the drawn points are computed.
         feats = point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats,
-                               mirror=MirrorGeometry.of(sample.prepared, mirror))
+                               mirror=MirrorGeometry.of(sample.prepared, mirror), brightness=brightness)
         return feats, np.stack([point_labels[chosen], weight], axis=1)
 
     return rows_of_scans(paths, draw, loader or SampleLoader(pipeline, network.config.path_levels, None),
@@ -418,11 +428,14 @@ def rows_of_scans(paths: list[Path], draw: Callable[[Sample, Path], tuple[np.nda
         if progress is not None and done > 1:
             progress.update(done - 1)
         scan_feats, scan_labels = draw(loader.load(path), path)
-        feats.append(scan_feats)
-        labels.append(scan_labels)
+        if len(scan_feats):          # a scan may give no rows (an intensity head's scan without intensity)
+            feats.append(scan_feats)
+            labels.append(scan_labels)
     if progress is not None:
         progress.update(len(paths))
         progress.finish()
+    if not feats:
+        return torch.zeros((0, 0)), torch.zeros((0, 2))
     return torch.from_numpy(np.concatenate(feats)), torch.from_numpy(np.concatenate(labels).astype(np.float32))
 
 
@@ -431,12 +444,19 @@ REFINE_LR = 2e-3
 
 def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: PipelineConfig,
                      config: TrainConfig, log: Callable[[str], None] = print, loader: SampleLoader | None = None,
-                     progress: Progress | None = None, record: Callable[[dict], None] | None = None) -> RefinementHead:
+                     progress: Progress | None = None, record: Callable[[dict], None] | None = None,
+                     intensity: bool = False) -> RefinementHead:
+    """A refinement head for the frozen `network`; with `intensity` one that reads the intensity
+    too (model.vote.IntensityTables.head_columns), trained on the scans that carry it."""
     rng = np.random.default_rng(config.seed + 1)
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress,
-                                    config.refine_mirror)
+                                    config.refine_mirror, intensity)
+    if len(feats) == 0:
+        raise ValueError("no refinement scan gave rows" + (" (none has usable intensity)" if intensity else ""))
+    head = RefinementHead(feats.shape[1], hidden=config.refine_hidden, mirror=config.refine_mirror,
+                          activation=config.refine_activation, intensity=intensity)
     return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
-                    record=record, activation=config.refine_activation, mirror=config.refine_mirror)
+                    record=record, head=head)
 
 
 def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int, rng: np.random.Generator,

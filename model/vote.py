@@ -188,6 +188,13 @@ class IntensityTables:
             self.pixel_mean = (np.add.reduceat(self.rank, self.first, dtype=np.float64) / run_size).astype(np.float32)
             self.pixel_max = np.maximum.reduceat(self.rank, self.first)
 
+    def head_columns(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), HEAD_INTENSITY_FEATURES) for a refinement head that reads the intensity:
+        the rows' rank, their pixel's nearest return's and mean rank, and ImageRanks' columns."""
+        run = self.run[rows]
+        return np.column_stack([self.rank[rows], self.rank[self.first[run]], self.pixel_mean[run],
+                                self.images.columns(rows)]).astype(np.float32, copy=False)
+
     @classmethod
     def of(cls, prepared, rank: np.ndarray) -> "IntensityTables":
         """For a prepared map and its points' ranks (sorted order)."""

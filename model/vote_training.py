@@ -37,12 +37,13 @@ def vote_data(bundle: ModelBundle, paths: list[Path], points_per_scan: int, rng:
         rank = sorted_rank(prepared.layer_map, prepared.points, load_labelled_intensity(path)) if intensity else None
         if intensity and rank is None:
             return np.zeros((0, VOTE_FEATURES + INTENSITY_FEATURES), np.float32), np.zeros((0, 2))
+        brightness = None if rank is None else IntensityTables.of(prepared, rank)
         prob, cell_feats = predict_cells(bundle, prepared)
-        scores = refined_sorted_scores(bundle, prepared, prob, cell_feats)
+        # The scores the vote will re-judge: the intensity head's where the bundle has one.
+        scores = refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness)
         point_labels = sample.labels[prepared.layer_map.order]
         chosen, weight = balanced_draw(point_labels, gated(scores), points_per_scan, rng)
         tables = VoxelTables(prepared.points, scores, rank=rank)
-        brightness = None if rank is None else IntensityTables.of(prepared, rank)
         feats = vote_features(tables, chosen, scores, brightness)
         return feats, np.stack([point_labels[chosen], weight], axis=1)
 

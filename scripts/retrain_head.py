@@ -33,6 +33,9 @@ def main() -> None:
     parser.add_argument("--activation", default="gelu", choices=["gelu", "relu"])
     parser.add_argument("--mirror-version", type=int, default=MIRROR_VERSION, choices=sorted(MIRROR_COLUMNS),
                         help="the version of the mirror columns the head reads (model/refinement.py)")
+    parser.add_argument("--intensity", action="store_true",
+                        help="train the model's refinement head for scans with intensity instead, keep the rest "
+                             "(then retrain its intensity vote on this head: scripts/train_vote.py --intensity)")
     args = parser.parse_args()
     set_cpu_threads()
     started = time.perf_counter()
@@ -43,7 +46,15 @@ def main() -> None:
                             "refine_mirror": args.mirror_version})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
-    head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader)
+    head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
+                            intensity=args.intensity)
+    if args.intensity:
+        base.name, base.refinement_intensity = args.name, head.eval()
+        base.metadata["refinement_intensity"] = {
+            "network_of": origin, "refine_scans": [p.stem for p in refine], "refine_steps": args.steps,
+            "hidden": args.hidden, "seconds": time.perf_counter() - started}
+        print(args.output, save_bundle(base, args.output))
+        return
     bundle = base
     bundle.name, bundle.refinement = args.name, head.eval()
     bundle.pipeline = bundle.pipeline.model_copy(update={"unprojection": "refined"})

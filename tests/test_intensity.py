@@ -228,3 +228,59 @@ def test_the_intensity_vote_trains_on_the_scans_with_intensity_and_is_calibrated
     scores = score_points(bundle, sample.prepared, prob, cell_feats, "voted", rank)
     at_threshold = point_metrics(sample.labels.astype(bool), scores >= bundle.pipeline.threshold)["f1"]
     assert at_threshold == pytest.approx(calibration["best"]["f1"], abs=1e-3)
+
+
+def test_a_refinement_head_for_intensity_reads_it_where_the_scan_has_it_and_is_kept_in_the_model_file(tmp_path):
+    from model import inference
+    from model.checkpoint import load_bundle, save_bundle
+    from model.prepare import prepare
+    from model.refinement import HEAD_INTENSITY_FEATURES, RefinementHead
+    from tests.conftest import mirror_room
+    from tests.test_inference import plumbing_bundle
+
+    bundle = plumbing_bundle()
+    torch.manual_seed(3)
+    geometry_head = bundle.refinement
+    bundle.refinement_intensity = RefinementHead(geometry_head.in_features + HEAD_INTENSITY_FEATURES, hidden=16,
+                                                 mirror=geometry_head.mirror, intensity=True).eval()
+    points, _ = mirror_room()
+    prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+    prob, cell_feats = inference.predict_cells(bundle, prepared)
+    rank = sorted_rank(prepared.layer_map, prepared.points, np.random.default_rng(0).random(len(points)))
+    with_intensity = inference.score_points(bundle, prepared, prob, cell_feats, "refined", rank)
+    without = inference.score_points(bundle, prepared, prob, cell_feats, "refined")
+    assert inference.reads_intensity(bundle, rank, "refined") and not inference.reads_intensity(bundle, None, "refined")
+    assert not np.allclose(with_intensity, without)
+    bundle.refinement_intensity = None             # the geometry head alone gives what it gave
+    np.testing.assert_array_equal(inference.score_points(bundle, prepared, prob, cell_feats, "refined", rank), without)
+
+    bundle.refinement_intensity = RefinementHead(geometry_head.in_features + HEAD_INTENSITY_FEATURES, hidden=16,
+                                                 mirror=geometry_head.mirror, intensity=True)
+    save_bundle(bundle, tmp_path / "m.pt")
+    loaded = load_bundle(tmp_path / "m.pt")
+    assert loaded.refinement_intensity.intensity and not loaded.refinement.intensity and loaded.reads_intensity()
+    for a, b in zip(bundle.refinement_intensity.state_dict().values(), loaded.refinement_intensity.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_an_intensity_refinement_head_trains_on_the_scans_with_intensity_only(tmp_path):
+    from model.refinement import GEOMETRY_FEATURES, HEAD_INTENSITY_FEATURES, MIRROR_FEATURES
+    from model.synth import ScannerParams, generate_scan
+    from model.training import TrainConfig, train_refinement
+    from tests.test_inference import plumbing_bundle
+
+    paths = []
+    for seed, with_intensity in ((7006, True), (7007, False)):
+        scan = generate_scan("office", seed, ScannerParams(step_deg=0.6), randomize_scanner=False)
+        paths.append(tmp_path / f"office_{seed}.npy")
+        np.save(paths[-1], np.column_stack([scan.points, scan.labels]).astype(np.float32))
+        if with_intensity:
+            np.save(tmp_path / f"office_{seed}.intensity.npy", scan.intensity.astype(np.float32))
+    bundle = plumbing_bundle()
+    config = TrainConfig(refine_steps=20, refine_hidden=8, refine_points_per_scan=2000)
+    with pytest.raises(ValueError, match="none has usable intensity"):
+        train_refinement(bundle.network, paths[1:], bundle.pipeline, config, log=lambda line: None, intensity=True)
+    head = train_refinement(bundle.network, paths, bundle.pipeline, config, log=lambda line: None, intensity=True)
+    channels = bundle.network.config.channels[-1]
+    assert head.intensity
+    assert head.in_features == GEOMETRY_FEATURES + MIRROR_FEATURES + HEAD_INTENSITY_FEATURES + channels
