@@ -18,46 +18,28 @@ the synthetic generator's NAME.intensity.npy beside it.
 """
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
-from bench.vote_inputs import all_rows, score_variants
-from cli.inputs import labelled_files
-from model.checkpoint import load_bundle
-from model.clean import set_cpu_threads
-from model.inference import predict_cells, refined_sorted_scores
+from bench.vote_inputs import arguments_and_rows, drawn_rows, score_variants, with_targets, write_json
 from model.intensity import sorted_rank
-from model.training import SampleLoader, balanced_draw, load_labelled_intensity
-from model.vote import GRIDS, VOTE_FEATURES, IntensityTables, VoxelTables, gated, vote_features
-from model.vote_training import VOTE_POINTS_PER_SCAN
+from model.training import load_labelled_intensity
+from model.vote import GRIDS, VOTE_FEATURES, IntensityTables, VoxelTables, vote_features
 
 
 def scan_rows(bundle, loader, path: Path, rng) -> dict[str, np.ndarray]:
     """One scan's rows as bench.vote_inputs.scan_rows draws them, with the shipped intensity
     vote's columns (model.vote.vote_features) split into the groups the variants pick from."""
-    sample = loader.load(path)
-    prepared, layer_map = sample.prepared, sample.prepared.layer_map
-    prob, cell_feats = predict_cells(bundle, prepared)
-    scores = refined_sorted_scores(bundle, prepared, prob, cell_feats)
-    labels = sample.labels[layer_map.order]
-    if rng is None:
-        rows, weight = gated(scores), None
-    else:
-        rows, weight = balanced_draw(labels, gated(scores), VOTE_POINTS_PER_SCAN, rng)
-    rank = sorted_rank(layer_map, prepared.points, load_labelled_intensity(path))
+    prepared, scores, labels, rows, weight = drawn_rows(bundle, loader, path, rng)
+    rank = sorted_rank(prepared.layer_map, prepared.points, load_labelled_intensity(path))
     tables = VoxelTables(prepared.points, scores, rank=rank)
     feats = vote_features(tables, rows, scores, IntensityTables.of(prepared, rank))
     own_and_voxels = VOTE_FEATURES + 1 + len(GRIDS)
     pixel = own_and_voxels + 4
     groups = {"shipped": feats[:, :VOTE_FEATURES], "intensity": feats[:, VOTE_FEATURES:own_and_voxels],
               "pixel": feats[:, own_and_voxels:pixel], "image": feats[:, pixel:]}
-    groups["label"] = labels[rows].astype(np.float32)
-    groups["weight"] = np.ones(rows.size) if weight is None else weight
-    groups["virtual_left_out"] = np.array([labels.sum() - labels[rows].sum()])
-    return groups
+    return with_targets(groups, labels, rows, weight)
 
 
 VARIANTS = {
@@ -71,28 +53,9 @@ VARIANTS = {
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--model", type=Path, default=Path("model/weights/default.pt"))
-    parser.add_argument("--scans", type=Path, nargs="+", required=True, help="the vote's training scans")
-    parser.add_argument("--val", type=Path, nargs="+", required=True)
-    parser.add_argument("--held-out", type=Path, nargs="*", default=[], help="folders, each a held-out set")
-    parser.add_argument("--json", type=Path)
-    args = parser.parse_args()
-    set_cpu_threads()
-    bundle = load_bundle(args.model).eval()
-    loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
-    rng = np.random.default_rng(0)
-    train = all_rows(bundle, loader, labelled_files(args.scans), rng, scan_rows)
-    after_draws = rng.bit_generator.state
-    val = all_rows(bundle, loader, labelled_files(args.val), None, scan_rows)
-    held_out = {folder.name: all_rows(bundle, loader, labelled_files([folder]), None, scan_rows)
-                for folder in args.held_out}
+    args, bundle, train, val, held_out, after_draws = arguments_and_rows(scan_rows)
     print(f"{'vote inputs':<32}{'inputs':>7}{'F1':>8}{'P':>8}{'R':>8}{'thr':>6}  " + "  ".join(held_out))
-    results = score_variants(VARIANTS, train, val, held_out, after_draws)
-    if args.json:
-        args.json.write_text(json.dumps({"model": bundle.name, "scans": [str(p) for p in args.scans],
-                                         "val": [str(p) for p in args.val],
-                                         "held_out": [str(p) for p in args.held_out], "results": results}, indent=1))
+    write_json(args, bundle, score_variants(VARIANTS, train, val, held_out, after_draws))
 
 
 if __name__ == "__main__":

@@ -112,19 +112,32 @@ def coarse_columns(points: np.ndarray, rows: np.ndarray, scores: np.ndarray, bit
     return np.column_stack(columns)
 
 
-def scan_rows(bundle, loader, path: Path, rng: np.random.Generator | None) -> dict[str, np.ndarray]:
-    """Every input group of one scan's rows: drawn as the vote's training draws them (rng), or all
-    gated rows (rng None, validation), with their labels and weights; for validation also how
-    many virtual points the gate leaves out."""
+def drawn_rows(bundle, loader, path: Path, rng: np.random.Generator | None):
+    """(prepared map, head scores, labels, rows, weights) of one scan, in the map's sorted order:
+    rows drawn as the vote's training draws them (rng), or all gated rows (rng None, validation)."""
     sample = loader.load(path)
-    prepared, layer_map = sample.prepared, sample.prepared.layer_map
+    prepared = sample.prepared
     prob, cell_feats = predict_cells(bundle, prepared)
     scores = refined_sorted_scores(bundle, prepared, prob, cell_feats)
-    labels = sample.labels[layer_map.order]
+    labels = sample.labels[prepared.layer_map.order]
     if rng is None:
-        rows, weight = gated(scores), None
-    else:
-        rows, weight = balanced_draw(labels, gated(scores), VOTE_POINTS_PER_SCAN, rng)
+        return prepared, scores, labels, gated(scores), None
+    return prepared, scores, labels, *balanced_draw(labels, gated(scores), VOTE_POINTS_PER_SCAN, rng)
+
+
+def with_targets(groups: dict, labels: np.ndarray, rows: np.ndarray, weight) -> dict:
+    """The groups with the rows' labels and weights, and how many virtual points the gate left out."""
+    groups["label"] = labels[rows].astype(np.float32)
+    groups["weight"] = np.ones(rows.size) if weight is None else weight
+    groups["virtual_left_out"] = np.array([labels.sum() - labels[rows].sum()])
+    return groups
+
+
+def scan_rows(bundle, loader, path: Path, rng: np.random.Generator | None) -> dict[str, np.ndarray]:
+    """Every input group of one scan's rows (drawn_rows), with their labels and weights; for
+    validation also how many virtual points the gate leaves out."""
+    prepared, scores, labels, rows, weight = drawn_rows(bundle, loader, path, rng)
+    layer_map = prepared.layer_map
     tables = VoxelTables(prepared.points, scores)
     everyone = np.arange(labels.size)
     columns = np.stack(mirror_columns(layer_map, sorted_point_layers(layer_map, everyone),
@@ -137,10 +150,7 @@ def scan_rows(bundle, loader, path: Path, rng: np.random.Generator | None) -> di
                                                 tables.bits),
               "coarse": coarse_columns(prepared.points, rows, scores, tables.bits)}
     groups = {key: value.astype(np.float32) for key, value in groups.items()}
-    groups["label"] = labels[rows].astype(np.float32)
-    groups["weight"] = np.ones(rows.size) if weight is None else weight
-    groups["virtual_left_out"] = np.array([labels.sum() - labels[rows].sum()])
-    return groups
+    return with_targets(groups, labels, rows, weight)
 
 
 def all_rows(bundle, loader, paths: list[Path], rng, rows_of=None) -> dict[str, np.ndarray]:
@@ -202,7 +212,10 @@ def score_variants(variants: dict, train: dict, val: dict, held_out: dict, after
     return results
 
 
-def main() -> None:
+def arguments_and_rows(rows_of=None):
+    """The command line of this bench (and bench.intensity_vote's), the model, and the rows of
+    the vote's training, validation and held-out scans (`rows_of`: scan_rows unless given), with
+    the state of the draws' generator after the training rows (train_vote's batches continue it)."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--model", type=Path, default=Path("model/weights/default.pt"))
     parser.add_argument("--scans", type=Path, nargs="+", required=True, help="the vote's training scans")
@@ -214,10 +227,23 @@ def main() -> None:
     bundle = load_bundle(args.model).eval()
     loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
     rng = np.random.default_rng(0)
-    train = all_rows(bundle, loader, labelled_files(args.scans), rng)
-    after_draws = rng.bit_generator.state     # train_vote's batches continue its draws' generator
-    val = all_rows(bundle, loader, labelled_files(args.val), None)
-    held_out = {folder.name: all_rows(bundle, loader, labelled_files([folder]), None) for folder in args.held_out}
+    train = all_rows(bundle, loader, labelled_files(args.scans), rng, rows_of)
+    after_draws = rng.bit_generator.state
+    val = all_rows(bundle, loader, labelled_files(args.val), None, rows_of)
+    held_out = {folder.name: all_rows(bundle, loader, labelled_files([folder]), None, rows_of)
+                for folder in args.held_out}
+    return args, bundle, train, val, held_out, after_draws
+
+
+def write_json(args, bundle, results: dict) -> None:
+    if args.json:
+        args.json.write_text(json.dumps({"model": bundle.name, "scans": [str(p) for p in args.scans],
+                                         "val": [str(p) for p in args.val],
+                                         "held_out": [str(p) for p in args.held_out], "results": results}, indent=1))
+
+
+def main() -> None:
+    args, bundle, train, val, held_out, after_draws = arguments_and_rows()
     target = torch.from_numpy(np.column_stack([train["label"], train["weight"]]).astype(np.float32))
     left_out = int(val["virtual_left_out"].sum())
     results = {"head alone": pooled_f1(val["label"], val["shipped"][:, 1], left_out)}
@@ -229,10 +255,7 @@ def main() -> None:
     r = results["head alone"]
     print(f"{'(the head alone)':<32}{'':>7}{r['f1']:>8.4f}{r['precision']:>8.4f}{r['recall']:>8.4f}{r['threshold']:>6.2f}  "
           + "  ".join(f"{m['f1']:.4f}" for m in r["held_out"].values()))
-    if args.json:
-        args.json.write_text(json.dumps({"model": bundle.name, "scans": [str(p) for p in args.scans],
-                                         "val": [str(p) for p in args.val],
-                                         "held_out": [str(p) for p in args.held_out], "results": results}, indent=1))
+    write_json(args, bundle, results)
 
 
 if __name__ == "__main__":

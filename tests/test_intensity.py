@@ -198,21 +198,29 @@ def test_a_model_file_keeps_its_intensity_vote_and_refuses_one_of_another_width(
         load_bundle(tmp_path / "odd.pt")
 
 
+def labelled_offices(folder, seed: int, step_deg: float) -> list:
+    """Two labelled office scans in the 3DRN layout: the first (seed) with its intensity beside
+    it, the second (seed + 1) without."""
+    from model.synth import ScannerParams, generate_scan
+
+    paths = []
+    for offset in (0, 1):
+        scan = generate_scan("office", seed + offset, ScannerParams(step_deg=step_deg), randomize_scanner=False)
+        paths.append(folder / f"office_{seed + offset}.npy")
+        np.save(paths[-1], np.column_stack([scan.points, scan.labels]).astype(np.float32))
+        if offset == 0:
+            np.save(folder / f"office_{seed}.intensity.npy", scan.intensity.astype(np.float32))
+    return paths
+
+
 def test_the_intensity_vote_trains_on_the_scans_with_intensity_and_is_calibrated_to_the_models_threshold(tmp_path):
     from model.checkpoint import load_bundle
     from model.evaluation import point_metrics
     from model.inference import predict_cells, score_points
-    from model.synth import ScannerParams, generate_scan
     from model.training import SampleLoader, load_labelled_intensity
     from model.vote_training import calibrate_intensity_vote, train_vote
 
-    paths = []
-    for seed, with_intensity in ((7003, True), (7004, False)):
-        scan = generate_scan("office", seed, ScannerParams(step_deg=0.5), randomize_scanner=False)
-        paths.append(tmp_path / f"office_{seed}.npy")
-        np.save(paths[-1], np.column_stack([scan.points, scan.labels]).astype(np.float32))
-        if with_intensity:
-            np.save(tmp_path / f"office_{seed}.intensity.npy", scan.intensity.astype(np.float32))
+    paths = labelled_offices(tmp_path, 7003, 0.5)
     bundle = load_bundle()
     loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
     with pytest.raises(ValueError, match="usable intensity"):
@@ -269,13 +277,7 @@ def test_an_intensity_refinement_head_trains_on_the_scans_with_intensity_only(tm
     from model.training import TrainConfig, train_refinement
     from tests.test_inference import plumbing_bundle
 
-    paths = []
-    for seed, with_intensity in ((7006, True), (7007, False)):
-        scan = generate_scan("office", seed, ScannerParams(step_deg=0.6), randomize_scanner=False)
-        paths.append(tmp_path / f"office_{seed}.npy")
-        np.save(paths[-1], np.column_stack([scan.points, scan.labels]).astype(np.float32))
-        if with_intensity:
-            np.save(tmp_path / f"office_{seed}.intensity.npy", scan.intensity.astype(np.float32))
+    paths = labelled_offices(tmp_path, 7006, 0.6)
     bundle = plumbing_bundle()
     config = TrainConfig(refine_steps=20, refine_hidden=8, refine_points_per_scan=2000)
     with pytest.raises(ValueError, match="none has usable intensity"):
