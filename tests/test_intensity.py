@@ -72,6 +72,9 @@ def test_an_npy_scan_takes_its_intensity_from_the_file_beside_it(tmp_path):
     np.save(tmp_path / "scan.intensity.npy", values[:40])
     with pytest.raises(ScanInputError, match=r"scan.intensity.npy: expected 50 intensity values"):
         read_scan(tmp_path / "scan.npy")
+    (tmp_path / "scan.npy").rename(tmp_path / "upload")      # no extension: the sidecar is NAME.intensity.npy
+    np.save(tmp_path / "upload.intensity.npy", values)
+    np.testing.assert_array_equal(scan_intensity(read_scan(tmp_path / "upload")), values)
 
 
 @pytest.mark.parametrize("name", ["simple.las", "pdal_no-color.ptx", "pdal_test.pts", "pdal_A_B.e57"])

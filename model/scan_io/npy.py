@@ -27,7 +27,8 @@ def read_npy(path: Path) -> Scan:
 
 def intensity_sidecar_path(path: Path) -> Path:
     """NAME.intensity.npy beside NAME.npy: where `vpr synth` writes a scan's intensity."""
-    return path.with_name(path.name[:-len(path.suffix)] + ".intensity.npy")
+    stem = path.name[:-len(path.suffix)] if path.suffix else path.name
+    return path.with_name(stem + ".intensity.npy")
 
 
 def read_intensity_sidecar(path: Path, points: int) -> np.ndarray | None:
