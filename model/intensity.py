@@ -30,43 +30,49 @@ def usable(intensity: np.ndarray | None) -> bool:
 
 
 def range_bands(points: np.ndarray) -> np.ndarray:
-    """(N,) int64 band of each point's range from the sensor (points in the sensor's frame)."""
-    distance = np.maximum(np.linalg.norm(np.asarray(points, dtype=np.float32), axis=1), MIN_BAND_RANGE_M)
-    return np.floor(np.log(distance / MIN_BAND_RANGE_M) / np.log(BAND_RATIO)).astype(np.int64)
+    """(N,) int16 band of each point's range from the sensor (points in the sensor's frame; a
+    band of 1.25 x: 16 bits hold every range a float32 can)."""
+    distance = np.maximum(np.linalg.norm(np.asarray(points, dtype=np.float32), axis=1), np.float32(MIN_BAND_RANGE_M))
+    return np.floor(np.log(distance / np.float32(MIN_BAND_RANGE_M)) / np.float32(np.log(BAND_RATIO))).astype(np.int16)
 
 
 def range_rank(points: np.ndarray, intensity: np.ndarray) -> np.ndarray:
     """(N,) float32 in [0, 1]: each point's intensity rank among the points of its range band
     (0 the dimmest, 1 the brightest, 0.5 alone in its band). Equal values share their mean rank,
-    so a coarse integer scale adds no order of its own; non-finite values rank lowest."""
-    values = np.asarray(intensity, dtype=np.float64)
+    so a coarse integer scale adds no order of its own; non-finite values rank lowest. Values are
+    compared as float32 (exact for every 16-bit integer scale), and the per-point arithmetic is
+    float32: a 10M-point scan's ranks cost a few arrays of 40 MB, not of 80."""
+    values = np.asarray(intensity, dtype=np.float32)
     if values.shape != (len(points),):
         raise ValueError(f"intensity has shape {values.shape}, expected ({len(points)},)")
-    values = np.where(np.isfinite(values), values, -np.inf)
+    values = np.where(np.isfinite(values), values, np.float32(-np.inf))
     band = range_bands(points)
     # Sorted by (band, value): by value, then stably by band (a 16-bit band sorts by radix);
     # three times faster than np.lexsort. Ties' order does not matter: they share a mean rank.
     order = np.argsort(values)
-    order = order[np.argsort(band[order].astype(np.int16), kind="stable")]
-    sorted_band, sorted_value = band[order], values[order]
+    order = order[np.argsort(band[order], kind="stable")]
     n = order.size
     if n == 0:
         return np.zeros(0, np.float32)
+    sorted_band, sorted_value = band[order], values[order]
+    del values, band
     # Groups of equal (band, value) and the bands themselves, as start positions in sorted order.
-    new_group = np.ones(n, bool)
-    new_group[1:] = (sorted_band[1:] != sorted_band[:-1]) | (sorted_value[1:] != sorted_value[:-1])
     new_band = np.ones(n, bool)
     new_band[1:] = sorted_band[1:] != sorted_band[:-1]
+    new_group = new_band.copy()
+    new_group[1:] |= sorted_value[1:] != sorted_value[:-1]
+    del sorted_band, sorted_value
     group_start = np.flatnonzero(new_group)
     group_size = np.diff(np.append(group_start, n))
     band_start = np.flatnonzero(new_band)
     band_size = np.diff(np.append(band_start, n))
-    band_of_position = np.cumsum(new_band) - 1
-    mid_rank = np.repeat(group_start + (group_size - 1) / 2.0, group_size) - band_start[band_of_position]
-    span = (band_size - 1)[band_of_position]
-    rank = np.where(span > 0, mid_rank / np.maximum(span, 1), 0.5)
+    band_of_group = (np.cumsum(new_band) - 1)[group_start]
+    # Per group (fewer than points): its mean rank within its band, then spread to its points.
+    span = (band_size - 1)[band_of_group]
+    group_rank = np.where(span > 0, (group_start - band_start[band_of_group] + (group_size - 1) / 2.0)
+                          / np.maximum(span, 1), 0.5).astype(np.float32)
     out = np.empty(n, np.float32)
-    out[order] = rank
+    out[order] = np.repeat(group_rank, group_size)
     return out
 
 

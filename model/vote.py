@@ -182,7 +182,7 @@ class IntensityTables:
         self.is_first = np.ones(len(rank), bool)
         self.is_first[1:] = sorted_pixel[1:] != sorted_pixel[:-1]
         self.first = np.flatnonzero(self.is_first)
-        self.run = np.cumsum(self.is_first) - 1
+        self.run = np.cumsum(self.is_first, dtype=np.int32) - 1   # int32: 40 MB at 10M points, not 80
         if self.first.size:
             run_size = np.diff(np.append(self.first, len(rank)))
             self.pixel_mean = (np.add.reduceat(self.rank, self.first, dtype=np.float64) / run_size).astype(np.float32)
