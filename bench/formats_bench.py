@@ -22,6 +22,10 @@ from pathlib import Path
 import numpy as np
 
 
+# The scanner's position in the generated files' (projected, site) frame.
+SITE_OFFSET = np.array([500000.0, 4000000.0, 100.0])
+
+
 def scan_like(millions: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """A terrestrial scan's layout: rows of elevation, columns of azimuth, ranges to a box room."""
     count = int(millions * 1e6)
@@ -35,7 +39,7 @@ def scan_like(millions: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     ranges = np.min(room / np.maximum(np.abs(direction), 1e-9), axis=1)
     rng = np.random.default_rng(0)
     ranges += rng.normal(scale=0.002, size=count)  # a scanner's range noise
-    points = direction * ranges[:, None] + [500000.0, 4000000.0, 100.0]
+    points = direction * ranges[:, None] + SITE_OFFSET
     # Surfaces vary: noisy intensity and colour keep the LAZ from compressing unrealistically well.
     intensity = np.clip(60000 / (1 + ranges) + rng.normal(scale=800, size=count), 0, 65535).astype(np.uint16)
     colour = np.clip((azimuth + np.pi) / (2 * np.pi) * 255 + rng.normal(scale=12, size=count), 0, 255)
@@ -54,7 +58,7 @@ def generate(folder: Path, millions: float) -> dict[str, Path]:
     table = Table(points=points, columns=columns)
     write_las_table(table, files["las"], compress=False)
     write_las_table(table, files["laz"], compress=True)
-    origin = Station(index=np.arange(len(points)), translation=np.array([500000.0, 4000000.0, 100.0]),
+    origin = Station(index=np.arange(len(points)), translation=SITE_OFFSET.copy(),
                      name="bench", pose_known=True)
     write_e57_table(Table(points=points, columns=columns, stations=[origin]), files["e57"])
     return files
