@@ -32,7 +32,7 @@ def scan_rows(bundle, loader, path: Path, rng) -> dict[str, np.ndarray]:
     """One scan's rows as bench.vote_inputs.scan_rows draws them, with the shipped intensity
     vote's columns (model.vote.vote_features) split into the groups the variants pick from."""
     prepared, scores, labels, rows, weight = drawn_rows(bundle, loader, path, rng)
-    rank = sorted_rank(prepared.layer_map, prepared.points, load_labelled_intensity(path))
+    rank = sorted_rank(prepared, load_labelled_intensity(path))
     tables = VoxelTables(prepared.points, scores, rank=rank)
     feats = vote_features(tables, rows, scores, IntensityTables.of(prepared, rank))
     own_and_voxels = VOTE_FEATURES + 1 + len(GRIDS)

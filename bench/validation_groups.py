@@ -40,7 +40,7 @@ def group_figures(model: Path, groups: list[tuple[str, list[Path]]], intensity: 
             sample = loader.load(path)
             prob, cell_feats = predict_cells(bundle, sample.prepared)
             labels.append(sample.labels)
-            rank = (sorted_rank(sample.prepared.layer_map, sample.prepared.points, load_labelled_intensity(path))
+            rank = (sorted_rank(sample.prepared, load_labelled_intensity(path))
                     if intensity else None)
             removed.append(score_points(bundle, sample.prepared, prob, cell_feats, rank=rank) >= bundle.pipeline.threshold)
         figures["groups"][name] = {"scans": len(paths), **point_metrics(np.concatenate(labels), np.concatenate(removed))}

@@ -93,12 +93,9 @@ def save_bundle(bundle: ModelBundle, path: Path) -> str:
         # Absent from files before it existed (vpr-cpu-v11 has none).
         "refinement_intensity": _refinement_payload(bundle.refinement_intensity),
         # Absent from files before vpr-cpu-v10, which load with no vote head.
-        "vote": None if bundle.vote is None else {
-            "in_features": bundle.vote.in_features, "hidden": bundle.vote.hidden, "state": bundle.vote.state_dict()},
+        "vote": _vote_payload(bundle.vote),
         # Absent from files before vpr-cpu-v11.
-        "vote_intensity": None if bundle.vote_intensity is None else {
-            "in_features": bundle.vote_intensity.in_features, "hidden": bundle.vote_intensity.hidden,
-            "state": bundle.vote_intensity.state_dict()},
+        "vote_intensity": _vote_payload(bundle.vote_intensity),
         "metadata": bundle.metadata,
     }
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -156,6 +153,11 @@ def _refinement_head(path: Path, saved: dict | None) -> RefinementHead | None:
                           activation=saved.get("activation", "gelu"), intensity=saved.get("intensity", False))
     head.load_state_dict(saved["state"])
     return head
+
+
+def _vote_payload(head: VoteHead | None) -> dict | None:
+    return None if head is None else {"in_features": head.in_features, "hidden": head.hidden,
+                                      "state": head.state_dict()}
 
 
 def _vote_head(path: Path, saved: dict | None, features: int, what: str) -> VoteHead | None:

@@ -54,7 +54,7 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     prob, cell_feats = predict_cells(bundle, prepared)
     t1 = time.perf_counter()
     say("unprojecting labels to the points")
-    rank = sorted_rank(prepared.layer_map, prepared.points, intensity) if bundle.reads_intensity() else None
+    rank = sorted_rank(prepared, intensity) if bundle.reads_intensity() else None
     scores = score_points(bundle, prepared, prob, cell_feats, rank=rank)
     t2 = time.perf_counter()
     timings.update(inference=t1 - t0, unprojection=t2 - t1)

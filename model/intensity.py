@@ -76,12 +76,14 @@ def range_rank(points: np.ndarray, intensity: np.ndarray) -> np.ndarray:
     return out
 
 
-def sorted_rank(layer_map, points_sorted: np.ndarray, intensity: np.ndarray | None) -> np.ndarray | None:
-    """range_rank of the map's kept points in its sorted order (what the vote reads), from the
-    intensity of every input point; None where the intensity says nothing (`usable`)."""
+def sorted_rank(prepared, intensity: np.ndarray | None) -> np.ndarray | None:
+    """range_rank of a prepared map's kept points in its sorted order (what the intensity heads
+    read), from the intensity of every input point; None where the intensity says nothing
+    (`usable`)."""
     if not usable(intensity):
         return None
     intensity = np.asarray(intensity)
+    layer_map = prepared.layer_map
     if intensity.shape != (layer_map.projection.kept.size,):
         raise ValueError(f"intensity has shape {intensity.shape}, expected ({layer_map.projection.kept.size},)")
-    return range_rank(points_sorted, intensity[layer_map.order])
+    return range_rank(prepared.points, intensity[layer_map.order])

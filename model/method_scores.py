@@ -33,7 +33,7 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
         rules = {m: None if m == "model" else m for m in model_methods if not m.startswith("ceiling_")}
         if rules:
             prob, cell_feats = predict_cells(bundle, prepared)
-            rank = sorted_rank(prepared.layer_map, prepared.points, intensity) if bundle.reads_intensity() else None
+            rank = sorted_rank(prepared, intensity) if bundle.reads_intensity() else None
             scores = scores_by_rule(bundle, prepared, prob, cell_feats, list(rules.values()), rank)
             out.update({method: scores[rule] for method, rule in rules.items()})
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}

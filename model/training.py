@@ -26,6 +26,7 @@ from model.checkpoint import ModelBundle
 from model.evaluation import point_metrics
 from model.config import PipelineConfig
 from model.inference import predict_cells
+from model.intensity import sorted_rank
 from model.loss import masked_bce
 from model.map_cache import MapCache, entry_key
 from model.network import NetworkConfig, VirtualPointNet
@@ -33,6 +34,7 @@ from model.prepare import PreparedMap, batch_csr, prepare
 from model.progress import Progress
 from model.ray_paths import PathKeys
 from model.refinement import MIRROR_VERSION, MirrorGeometry, RefinementHead, point_features
+from model.vote import IntensityTables
 from model.unprojection import (
     UNPROJECTION_RULES, cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled)
 
@@ -91,7 +93,7 @@ def load_labelled(path: Path) -> tuple[np.ndarray, np.ndarray]:
     scan = read_scan(path)
     if scan.labels is None:
         raise ScanInputError(missing_labels_message(path.name, scan, "train on"))
-    stations = [station for station in scan.station_list() if len(station.index)]
+    stations = stations_with_points(scan)
     if len(stations) != 1:
         raise ScanInputError(f"{path.name}: {len(stations)} scan positions with points; training takes one "
                              "scan position a file (write each scan of the file to its own file)")
@@ -114,10 +116,13 @@ def load_labelled_intensity(path: Path) -> np.ndarray | None:
 
     scan = read_scan(path)
     intensity = scan_intensity(scan)
-    if intensity is None:
-        return None
-    stations = [station for station in scan.station_list() if len(station.index)]
-    return intensity[stations[0].index] if len(stations) == 1 else None
+    stations = stations_with_points(scan)
+    return None if intensity is None or len(stations) != 1 else intensity[stations[0].index]
+
+
+def stations_with_points(scan) -> list:
+    """The scan positions of a file that hold points (load_labelled takes files of one)."""
+    return [station for station in scan.station_list() if len(station.index)]
 
 
 @dataclass
@@ -392,16 +397,13 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
     by (its points in the scan) / (points drawn), so the weighted sample has the scan's true class
     balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time. With
     `intensity` the features of a head that reads it, from the scans that carry intensity only."""
-    from model.intensity import sorted_rank
-    from model.vote import IntensityTables
-
     bundle = ModelBundle("refinement", pipeline, network).eval()
 
     def draw(sample: Sample, path: Path) -> tuple[np.ndarray, np.ndarray]:
         layer_map = sample.prepared.layer_map
         brightness = None
         if intensity:
-            rank = sorted_rank(layer_map, sample.prepared.points, load_labelled_intensity(path))
+            rank = sorted_rank(sample.prepared, load_labelled_intensity(path))
             if rank is None:
                 return np.zeros((0, 0), np.float32), np.zeros((0, 2))
             brightness = IntensityTables.of(sample.prepared, rank)
@@ -517,9 +519,16 @@ def evaluate_bundle(bundle: ModelBundle, samples: list[Sample], rules=UNPROJECTI
     return results
 
 
+def best_threshold_point(labels: list[np.ndarray], scores: list[np.ndarray]) -> dict:
+    """The point of the pooled PR curve, at thresholds 0.30, 0.35 ... 0.90, with the best F1."""
+    from model.evaluation import pr_curve
+
+    curve = pr_curve(np.concatenate(labels), np.concatenate(scores), np.round(np.arange(0.3, 0.91, 0.05), 2))
+    return max(curve, key=lambda point: point["f1"])
+
+
 def calibrate_threshold(bundle: ModelBundle, val: list[Sample]) -> tuple[float, dict]:
     """The threshold in [0.3, 0.9] with the best pooled validation F1 for the bundle's own rule."""
-    from model.evaluation import pr_curve
     from model.inference import score_points
 
     labels, scores = [], []
@@ -527,8 +536,7 @@ def calibrate_threshold(bundle: ModelBundle, val: list[Sample]) -> tuple[float, 
         prob, cell_feats = predict_cells(bundle, sample.prepared)
         labels.append(sample.labels)
         scores.append(score_points(bundle, sample.prepared, prob, cell_feats))
-    curve = pr_curve(np.concatenate(labels), np.concatenate(scores), np.round(np.arange(0.3, 0.91, 0.05), 2))
-    best = max(curve, key=lambda point: point["f1"])
+    best = best_threshold_point(labels, scores)
     return best["threshold"], best
 
 

@@ -17,8 +17,9 @@ from model.checkpoint import ModelBundle
 from model.inference import predict_cells, refined_sorted_scores
 from model.intensity import sorted_rank
 from model.progress import Progress
-from model.training import Sample, SampleLoader, balanced_draw, fit_head, load_labelled_intensity, rows_of_scans
-from model.vote import INTENSITY_FEATURES, VOTE_FEATURES, IntensityTables, VoteHead, VoxelTables, gated, vote_features
+from model.training import (Sample, SampleLoader, balanced_draw, best_threshold_point, fit_head,
+                            load_labelled_intensity, rows_of_scans)
+from model.vote import IntensityTables, VoteHead, VoxelTables, gated, vote_features
 
 VOTE_POINTS_PER_SCAN = 40000
 VOTE_STEPS = 4000
@@ -34,9 +35,9 @@ def vote_data(bundle: ModelBundle, paths: list[Path], points_per_scan: int, rng:
     `intensity` the intensity vote's columns too, and a scan without usable intensity gives no rows."""
     def draw(sample: Sample, path: Path) -> tuple[np.ndarray, np.ndarray]:
         prepared = sample.prepared
-        rank = sorted_rank(prepared.layer_map, prepared.points, load_labelled_intensity(path)) if intensity else None
+        rank = sorted_rank(prepared, load_labelled_intensity(path)) if intensity else None
         if intensity and rank is None:
-            return np.zeros((0, VOTE_FEATURES + INTENSITY_FEATURES), np.float32), np.zeros((0, 2))
+            return np.zeros((0, 0), np.float32), np.zeros((0, 2))     # rows_of_scans skips it
         brightness = None if rank is None else IntensityTables.of(prepared, rank)
         prob, cell_feats = predict_cells(bundle, prepared)
         # The scores the vote will re-judge: the intensity head's where the bundle has one.
@@ -74,12 +75,11 @@ def calibrate_intensity_vote(bundle: ModelBundle, val: list[tuple[Sample, np.nda
     best on the validation scans that have intensity ((sample, intensity) pairs): a model has one
     threshold for every scan, with or without intensity, and the two votes' best thresholds need
     not agree. Returns what was found (also in metadata["vote_intensity"]["calibration"])."""
-    from model.evaluation import pr_curve
     from model.inference import score_points
 
     labels, scores = [], []
     for sample, intensity in val:
-        rank = sorted_rank(sample.prepared.layer_map, sample.prepared.points, intensity)
+        rank = sorted_rank(sample.prepared, intensity)
         if rank is None:
             continue
         prob, cell_feats = predict_cells(bundle, sample.prepared)
@@ -87,8 +87,7 @@ def calibrate_intensity_vote(bundle: ModelBundle, val: list[tuple[Sample, np.nda
         scores.append(score_points(bundle, sample.prepared, prob, cell_feats, "voted", rank))
     if not labels:
         raise ValueError("no validation scan has usable intensity")
-    curve = pr_curve(np.concatenate(labels), np.concatenate(scores), np.round(np.arange(0.3, 0.91, 0.05), 2))
-    best = max(curve, key=lambda point: point["f1"])
+    best = best_threshold_point(labels, scores)
     target = bundle.pipeline.threshold
     shift = float(np.log(target / (1 - target)) - np.log(best["threshold"] / (1 - best["threshold"])))
     with torch.no_grad():

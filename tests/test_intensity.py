@@ -120,7 +120,7 @@ def glass_scan(seed: int):
     prepared = prepared_map(points)
     order = prepared.layer_map.order
     scores = (0.5 + rng.uniform(-0.1, 0.1, order.size)).astype(np.float32)
-    return prepared, labels[order], scores, sorted_rank(prepared.layer_map, prepared.points, intensity)
+    return prepared, labels[order], scores, sorted_rank(prepared, intensity)
 
 
 def test_a_trained_intensity_vote_tells_dim_ghosts_from_bright_rooms_where_the_scores_cannot():
@@ -235,7 +235,7 @@ def test_the_intensity_vote_trains_on_the_scans_with_intensity_and_is_calibrated
     calibration = calibrate_intensity_vote(bundle, [(sample, intensity), (loader.load(paths[1]), None)])
     assert calibration["scans"] == 1
     prob, cell_feats = predict_cells(bundle, sample.prepared)
-    rank = sorted_rank(sample.prepared.layer_map, sample.prepared.points, intensity)
+    rank = sorted_rank(sample.prepared, intensity)
     scores = score_points(bundle, sample.prepared, prob, cell_feats, "voted", rank)
     at_threshold = point_metrics(sample.labels.astype(bool), scores >= bundle.pipeline.threshold)["f1"]
     assert at_threshold == pytest.approx(calibration["best"]["f1"], abs=1e-3)
@@ -257,7 +257,7 @@ def test_a_refinement_head_for_intensity_reads_it_where_the_scan_has_it_and_is_k
     points, _ = mirror_room()
     prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
     prob, cell_feats = inference.predict_cells(bundle, prepared)
-    rank = sorted_rank(prepared.layer_map, prepared.points, np.random.default_rng(0).random(len(points)))
+    rank = sorted_rank(prepared, np.random.default_rng(0).random(len(points)))
     with_intensity = inference.score_points(bundle, prepared, prob, cell_feats, "refined", rank)
     without = inference.score_points(bundle, prepared, prob, cell_feats, "refined")
     assert inference.reads_intensity(bundle, rank, "refined") and not inference.reads_intensity(bundle, None, "refined")
