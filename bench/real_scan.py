@@ -36,7 +36,8 @@ def read_e57_scan(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return points, np.asarray(header.translation, dtype=np.float64), intensity
 
 
-def draw(points: np.ndarray, labels: np.ndarray, intensity: np.ndarray, path: Path, title: str) -> None:
+def draw(points: np.ndarray, labels: np.ndarray, intensity: np.ndarray, path: Path, title: str,
+         band: tuple[float, float] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -54,6 +55,8 @@ def draw(points: np.ndarray, labels: np.ndarray, intensity: np.ndarray, path: Pa
     axes[1].scatter(azimuth[~kept], elevation[~kept], c="red", s=0.6, linewidths=0)
     axes[1].set_title(f"{title}: removed points in red")
     for ax in axes:
+        for edge in band or ():   # the elevations the model judges (model/elevation_band.py)
+            ax.axhline(edge, color="tab:blue", linestyle="--", linewidth=0.8)
         ax.set_ylabel("elevation (deg)")
         ax.invert_xaxis()
     axes[1].set_xlabel("azimuth (deg)")
@@ -75,11 +78,13 @@ def main() -> None:
     geometry_only = clean_points(points, bundle, origin)
     args.out.mkdir(parents=True, exist_ok=True)
     picture = args.out / f"{args.scan.stem}_removed.png"
-    draw(points - origin, result.labels, intensity, picture, bundle.name)
+    band = bundle.pipeline.elevation_band_deg
+    draw(points - origin, result.labels, intensity, picture, bundle.name, band)
     summary = {"scan": args.scan.name, "points": len(points), "removed": result.removed,
                "removed_share": result.removed / len(points), "max_range_m": float(np.linalg.norm(points - origin, axis=1).max()),
                "model": bundle.name, "sha256": bundle.sha256, "threshold": result.threshold,
                "intensity_used": result.intensity_used, "removed_by_geometry_alone": geometry_only.removed,
+               "elevation_band_deg": band, "outside_band_kept": result.outside_band,
                "seconds": result.seconds, "picture": str(picture)}
     (args.out / f"{args.scan.stem}_removed.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))

@@ -150,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
             "points_in": len(scan), "points_removed": result.removed,
             "points_out": len(scan) if args.mark else len(scan) - result.removed,
             "points_at_origin_kept": result.dropped_zero_range,
+            "points_outside_band_kept": result.outside_band,
             "threshold": result.threshold, "rule": bundle.pipeline.unprojection, "origin": None if origin is None else list(origin),
             "intensity_used": result.intensity_used,
             "stations": result.stations,

@@ -35,6 +35,12 @@ def register(subparsers) -> None:
                         help="first seed; scan i of a kind has seed S + i (default 0)")
     parser.add_argument("--step", type=float, default=None, metavar="DEG",
                         help="fixed angular step in degrees (default: random per scan, 0.15..0.5)")
+    view = parser.add_mutually_exclusive_group()
+    view.add_argument("--elevation", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                      help="the scanner's vertical field of view in degrees (default -40 60)")
+    view.add_argument("--wide-elevation", action="store_true",
+                      help="draw the field of view per scan: lowest -72..-40, highest +60..+90 degrees, "
+                           "as phase-based scanners have it")
     parser.add_argument("--base", type=Path, default=None, metavar="SCENE",
                         help="also make --count scans of this scene with random glass and mirror "
                              "rectangles inserted (the paper's procedure): a triangle-mesh or point-cloud "
@@ -64,6 +70,13 @@ def run(args: argparse.Namespace) -> int:
     if args.step is not None and not 0.0 < args.step <= 10.0:
         raise ScanInputError(f"--step must be in (0, 10] degrees, got {args.step}")
     ranges = ScannerRanges().with_fixed_step(args.step) if args.step is not None else ScannerRanges()
+    if args.elevation is not None:
+        low, high = args.elevation
+        if not -90.0 <= low < high <= 90.0:
+            raise ScanInputError(f"--elevation needs -90 <= LOW < HIGH <= 90 degrees, got {low:g} {high:g}")
+        ranges = ranges.with_fixed_field_of_view(low, high)
+    if args.wide_elevation:
+        ranges = ranges.with_wide_field_of_view()
     base = load_base(args.base) if args.base is not None else None
     jobs = [(kind, seed) for kind in kinds for seed in range(args.seed, args.seed + args.count)]
     if base is not None:
@@ -82,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         virtual += scan.virtual_count
         print(f"[{number}/{len(jobs)}] {kind} seed {seed}: {len(scan):,} points, "
               f"{100.0 * scan.virtual_share:.1f}% virtual, step {scan.scanner.step_deg:.3f} deg, "
+              f"elevation {scan.scanner.elevation_min_deg:+.0f}..{scan.scanner.elevation_max_deg:+.0f} deg, "
               f"{scan.seconds:.2f} s", file=sys.stderr, flush=True)
     print(f"wrote {len(jobs)} scans ({points:,} points, {100.0 * virtual / max(points, 1):.1f}% virtual) "
           f"to {args.output} in {time.perf_counter() - started:.1f} s", file=sys.stderr)

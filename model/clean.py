@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 import torch
 
 from model.checkpoint import ModelBundle
+from model.elevation_band import inside_band, outside_band_warning
 from model.inference import REFINE_GATE, predict_cells, reads_intensity, score_points
 from model.intensity import sorted_rank
 from model.prepare import prepare
@@ -26,6 +27,8 @@ class CleanResult:
     stations: list[dict] = field(default_factory=list)   # per station: name, points, removed, seconds
     warnings: list[str] = field(default_factory=list)
     intensity_used: bool = False   # whether the intensity vote judged the points (model/vote.py)
+    # Points outside the elevations the model was trained on: kept, unjudged (model/elevation_band.py).
+    outside_band: int = 0
 
     @property
     def removed(self) -> int:
@@ -36,7 +39,8 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
                  threshold: float | None = None, progress: Callable[[str], None] | None = None,
                  intensity: np.ndarray | None = None) -> CleanResult:
     """Scores and labels every point of a scan whose sensor stood at `origin`; `intensity` (one
-    value a point, any scale) lets a model with an intensity vote read it."""
+    value a point, any scale) lets a model with an intensity vote read it. Points outside the
+    elevations the model was trained on get score 0 and stay (CleanResult.outside_band)."""
     points = check_points(points)
     origin = np.asarray(origin, dtype=np.float64)
     # Subtracting a zero origin would copy the whole cloud (240 MB at 10M points) for nothing.
@@ -44,6 +48,23 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     if origin.any():
         local = local - origin
     threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
+    band = bundle.pipeline.elevation_band_deg
+    inside = inside_band(local, band)
+    if inside is None:
+        result = _clean_judged(local, bundle, threshold, progress, intensity)
+    else:
+        judged = _clean_judged(local[inside], bundle, threshold, progress,
+                               None if intensity is None else np.asarray(intensity)[inside])
+        result = replace(judged, scores=np.zeros(len(local), np.float32), labels=np.zeros(len(local), np.uint8),
+                         outside_band=int(len(local) - inside.sum()))
+        result.scores[inside], result.labels[inside] = judged.scores, judged.labels
+        result.warnings = [outside_band_warning(result.outside_band, len(local), band)] + judged.warnings
+    return result
+
+
+def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float,
+                  progress: Callable[[str], None] | None, intensity: np.ndarray | None) -> CleanResult:
+    """clean_points on the points the model judges, already in the sensor frame."""
     timings: dict[str, float] = {}
     say = progress or (lambda message: None)
 
@@ -124,7 +145,8 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
         result.warnings = warnings + result.warnings
     result.stations = [{"name": station.name or f"station {station_index}", "points": int(len(station.index)),
                         "removed": result.removed, "pose_known": bool(station.pose_known),
-                        "intensity_used": result.intensity_used, "seconds": time.perf_counter() - started}]
+                        "intensity_used": result.intensity_used, "outside_band": result.outside_band,
+                        "seconds": time.perf_counter() - started}]
     return result
 
 
@@ -151,7 +173,8 @@ def join_station_results(scan, results: list[CleanResult]) -> CleanResult:
     return CleanResult(scores=scores, labels=labels, threshold=threshold,
                        dropped_zero_range=sum(r.dropped_zero_range for r in results), seconds=seconds,
                        stations=per_station, warnings=warnings,
-                       intensity_used=any(r.intensity_used for r in results))
+                       intensity_used=any(r.intensity_used for r in results),
+                       outside_band=sum(r.outside_band for r in results))
 
 
 def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None = None,

@@ -27,6 +27,11 @@ class PipelineConfig(BaseModel):
     # Robustness ablations of the paper's Table 2b only; both 0 in every shipped model.
     normal_noise_deg: float = Field(0.0, ge=0.0, description="tilt every normal by U[0, this] degrees")
     normal_outliers: float = Field(0.0, ge=0.0, le=1.0, description="share of normals tilted 30-50 degrees")
+    # The elevations of the scans the network was trained on (model/elevation_band.py): points
+    # outside are kept unjudged, out of the map. None (model files from before it was recorded):
+    # the whole sphere.
+    elevation_band_deg: tuple[float, float] | None = Field(
+        None, description="lowest and highest elevation judged, degrees; None: all")
 
     @property
     def farthest_layer_distance(self) -> float:
@@ -51,6 +56,9 @@ class PipelineConfig(BaseModel):
     def _positive(self):
         if self.height < 2 or self.width < 2 or self.num_layers < 1:
             raise ValueError("height, width and num_layers must be positive")
+        band = self.elevation_band_deg
+        if band is not None and not -90.0 <= band[0] < band[1] <= 90.0:
+            raise ValueError(f"elevation_band_deg must satisfy -90 <= low < high <= 90, got {band}")
         if self.layer_scheme == "geometric" and self.first_layer_distance >= self.farthest_layer_distance:
             raise ValueError("first_layer_distance must be nearer than the farthest layer "
                              "(layer_spacing x num_layers)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from model.checkpoint import ModelBundle
+from model.elevation_band import inside_band
 from model.unprojection import UNPROJECTION_RULES
 
 
@@ -23,21 +24,35 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
         from model.prepare import prepare
         from model.unprojection import cell_labels_from_points, unproject_eq5, unproject_nearest_sampled
 
-        prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+        # The model judges the elevations it was trained on; points outside score 0, as in `vpr clean`.
+        inside = inside_band(points, bundle.pipeline.elevation_band_deg)
+        judged = (points, labels, intensity) if inside is None else (
+            points[inside], labels[inside], None if intensity is None else np.asarray(intensity)[inside])
+        prepared = prepare(judged[0], bundle.pipeline, bundle.network.config.path_levels)
+        model_out = {}
         for method in model_methods:
             if method.startswith("ceiling_"):
-                cells = cell_labels_from_points(prepared.layer_map, labels)
+                cells = cell_labels_from_points(prepared.layer_map, judged[1])
                 rule = unproject_eq5 if method == "ceiling_eq5" else unproject_nearest_sampled
-                out[method] = rule(prepared.layer_map, cells)
+                model_out[method] = rule(prepared.layer_map, cells)
         # "model" is the bundle's own rule (None to scores_by_rule).
         rules = {m: None if m == "model" else m for m in model_methods if not m.startswith("ceiling_")}
         if rules:
             prob, cell_feats = predict_cells(bundle, prepared)
-            rank = sorted_rank(prepared, intensity) if bundle.reads_intensity() else None
+            rank = sorted_rank(prepared, judged[2]) if bundle.reads_intensity() else None
             scores = scores_by_rule(bundle, prepared, prob, cell_feats, list(rules.values()), rank)
-            out.update({method: scores[rule] for method, rule in rules.items()})
+            model_out.update({method: scores[rule] for method, rule in rules.items()})
+        for method, scores in model_out.items():
+            out[method] = scores if inside is None else _scattered(scores, inside)
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}
     for method in methods:
         if method in baselines:
             out[method] = baselines[method](points)
+    return out
+
+
+def _scattered(scores: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """Scores of the judged points back to every point; the others score 0 (kept)."""
+    out = np.zeros(len(inside), dtype=scores.dtype)
+    out[inside] = scores
     return out

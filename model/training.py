@@ -25,6 +25,7 @@ from pydantic import BaseModel, Field
 from model.checkpoint import ModelBundle
 from model.evaluation import point_metrics
 from model.config import PipelineConfig
+from model.elevation_band import scans_extent, union
 from model.inference import predict_cells
 from model.intensity import sorted_rank
 from model.loss import masked_bce
@@ -550,6 +551,13 @@ def calibrate_and_validate(bundle: ModelBundle, val: list[Sample]) -> tuple[floa
     return threshold, best
 
 
+def with_training_band(pipeline: PipelineConfig, train_paths: list[Path]) -> PipelineConfig:
+    """`pipeline` judging the elevations its network has seen: those it judged before (a model
+    being fine-tuned) and every training scan's (model/elevation_band.py)."""
+    extent = scans_extent((load_labelled(path)[0] for path in train_paths), pole_snap_deg=180.0 / pipeline.height)
+    return pipeline.model_copy(update={"elevation_band_deg": union(pipeline.elevation_band_deg, extent)})
+
+
 def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path], pipeline: PipelineConfig,
         network: VirtualPointNet, config: TrainConfig, checkpoint: Path, name: str,
         log: Callable[[str], None] = print, cache: MapCache | None = None, progress: Progress | None = None,
@@ -564,6 +572,9 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
     earlier_seconds = checkpoint_seconds(checkpoint)   # a resumed run: the time of the runs before it
     levels = network.config.path_levels
     pipeline.check_grid(levels[-1])
+    pipeline = with_training_band(pipeline, train_paths)
+    log(f"elevations judged: {pipeline.elevation_band_deg[0]:+.2f}..{pipeline.elevation_band_deg[1]:+.2f} degrees "
+        "(the training scans' extent)" if pipeline.elevation_band_deg else "elevations judged: all")
     loader = SampleLoader(pipeline, levels, cache)
     total = len(train_paths) + len(val_paths)
     if progress is not None:

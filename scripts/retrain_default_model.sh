@@ -7,7 +7,8 @@
 # Then stage 4 on free-standing reflectors and stage 5 on sector base scenes, the snapshot with the
 # best mean over the validation groups, and the head: vpr-cpu-v9. Then the neighbourhood vote on 168
 # scans neither the network nor the head saw: vpr-cpu-v10. Then, on the same scans, the intensity
-# vote for scans that carry intensity: vpr-cpu-v11, the default. About 6 h on 2 CPU cores.
+# vote for scans that carry intensity: vpr-cpu-v11. Then stage 8 on a wider field of view and its
+# heads anew: vpr-cpu-v13, the default. About 7.5 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -72,3 +73,38 @@ PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v10.pt" 
 [ -f "$RUNS/cpu_v11.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py model/weights/default.pt -o "$RUNS/cpu_v11.pt" \
     --intensity --name vpr-cpu-v11 --scans "$DATA/stack" "$DATA/rr_stack" "$DATA"/base_stack/* --val "$DATA/val" "$DATA/rr_val"
 cp "$RUNS/cpu_v11.pt" model/weights/default.pt
+# Stage 8: a wider vertical field of view (vpr synth --wide-elevation: lowest -72..-40, highest
+# +60..+90 degrees) beside earlier -40..+60 scans; the snapshot with the best mean over five
+# validation groups, the elevations judged recorded, then head, vote, rule and intensity vote
+# anew on that network: vpr-cpu-v13, installed as the default.
+$VPR synth -o "$DATA/train_wide" --kinds $kinds --count 14 --seed 300 --wide-elevation
+$VPR synth -o "$DATA/rr_train_wide" --kinds random_reflectors --count 24 --seed 300 --wide-elevation
+$VPR synth -o "$DATA/train_replay" --kinds $kinds --count 8 --seed 0
+$VPR synth -o "$DATA/rr_train_replay" --kinds random_reflectors --count 16 --seed 0
+$VPR synth -o "$DATA/val_wide" --kinds $kinds --count 2 --seed 510 --wide-elevation
+$VPR synth -o "$DATA/rr_val_wide" --kinds random_reflectors --count 4 --seed 510 --wide-elevation
+PYTHONPATH=. .venv/bin/python -m bench.partial_bases -o "$DATA/partial_bases_wide" --seeds 740-751
+for f in "$DATA"/partial_bases_wide/*.ply; do $VPR synth -o "$DATA/base_train_wide/$(basename "$f" .ply)" --base "$f" --count 2 --seed 6500 --wide-elevation; done
+$VPR synth -o "$DATA/refine_wide" --kinds $kinds --count 8 --seed 330 --wide-elevation
+$VPR synth -o "$DATA/rr_refine_wide" --kinds random_reflectors --count 16 --seed 330 --wide-elevation
+$VPR synth -o "$DATA/stack_wide" --kinds $kinds --count 4 --seed 230 --wide-elevation
+$VPR synth -o "$DATA/rr_stack_wide" --kinds random_reflectors --count 8 --seed 230 --wide-elevation
+VAL8="$DATA/val $DATA/rr_val $DATA/val_wide $DATA/rr_val_wide"
+STACK8="$DATA/stack $DATA/rr_stack $DATA/base_stack/* $DATA/stack_wide $DATA/rr_stack_wide"
+[ -f "$RUNS/net_v13.pt" ] || $VPR finetune --model "$RUNS/cpu_v11.pt" --train "$DATA/train_wide" "$DATA/rr_train_wide" \
+    "$DATA"/base_train_wide/* "$DATA/train_replay" "$DATA/rr_train_replay" --val $VAL8 --refine "$DATA/val" \
+    --refine-steps 200 --refine-hidden 64 -o "$RUNS/net_v13.pt" --steps 2000 --lr 2e-4 --name vpr-cpu-v13 --snapshot-every 500
+[ -f "$RUNS/net_v13_kept.pt" ] || PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py "$RUNS/net_v13.pt" \
+    -o "$RUNS/net_v13_kept.pt" --group "val=$DATA/val" --group "rr_val=$DATA/rr_val" --group "base_val=$DATA/base_val/*" \
+    --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide"
+PYTHONPATH=. .venv/bin/python scripts/record_elevation_band.py "$RUNS/net_v13_kept.pt" --scans "$DATA/train_wide" \
+    "$DATA/rr_train_wide" "$DATA"/base_train_wide/* "$DATA/train_replay" "$DATA/rr_train_replay"
+[ -f "$RUNS/cpu_v13_head.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$RUNS/net_v13_kept.pt" \
+    -o "$RUNS/cpu_v13_head.pt" --name vpr-cpu-v13 --refine "$DATA/refine" "$DATA/refine2" "$DATA/refine3" "$DATA/rr_refine" \
+    "$DATA/refine_wide" "$DATA/rr_refine_wide" --val $VAL8 --steps 36000 --hidden 64
+[ -f "$RUNS/cpu_v13_vote.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_v13_head.pt" \
+    -o "$RUNS/cpu_v13_vote.pt" --name vpr-cpu-v13 --scans $STACK8 --val $VAL8
+PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v13_vote.pt" --val $VAL8   # installs it
+[ -f "$RUNS/cpu_v13.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py model/weights/default.pt -o "$RUNS/cpu_v13.pt" \
+    --intensity --name vpr-cpu-v13 --scans $STACK8 --val $VAL8
+cp "$RUNS/cpu_v13.pt" model/weights/default.pt

@@ -169,3 +169,23 @@ def test_the_default_model_reads_the_intensity_beside_an_npy_unless_told_not_to(
     assert with_intensity["intensity_used"] and not geometry["intensity_used"]
     assert with_intensity["stations"][0]["intensity_used"]
     assert not np.array_equal(scores_with, scores_without)
+
+
+def test_points_outside_the_models_elevations_are_kept_and_reported(tmp_path):
+    from bench.empty_room import bare_room
+    from model.checkpoint import load_bundle
+
+    points = bare_room(40_000, low_deg=-85.0)
+    scan = tmp_path / "corridor.npy"
+    np.save(scan, points.astype(np.float32))
+    report, labels = tmp_path / "r.json", tmp_path / "labels.npy"
+    result = run_vpr("clean", scan, "-o", tmp_path / "out.npy", "--report", report, "--labels-out", labels)
+    assert result.returncode == 0, result.stderr
+    info = json.loads(report.read_text())
+    elevation = np.degrees(np.arcsin(points[:, 2] / np.linalg.norm(points, axis=1)))
+    low, high = load_bundle().pipeline.elevation_band_deg
+    outside = (elevation < low) | (elevation > high)
+    assert info["points_outside_band_kept"] == info["stations"][0]["outside_band"] == int(outside.sum())
+    assert np.all(np.load(labels)[outside] == 0)
+    assert any("outside the elevations" in w and "kept, unjudged" in w for w in info["warnings"])
+    assert "warning:" in result.stderr and "outside the elevations" in result.stderr

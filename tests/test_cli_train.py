@@ -5,9 +5,11 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from plyfile import PlyData, PlyElement
 
 from model.checkpoint import load_bundle
+from model.elevation_band import scans_extent
 from tests.conftest import mirror_room
 
 
@@ -51,6 +53,8 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     assert bundle.pipeline.unprojection == "refined" and bundle.metadata["steps"] == 3
     assert bundle.pipeline.layer_scheme == "geometric" and bundle.metadata["train_config"]["lr_schedule"] == "cosine"
     assert set(bundle.metadata["validation"]) >= {"eq5", "nearest_sampled", "refined", "ceiling_eq5"}
+    # The elevations judged are those of the training scans (model/elevation_band.py).
+    assert bundle.pipeline.elevation_band_deg == pytest.approx(scans_extent([mirror_room()[0]], 180 / 64), abs=1e-4)
 
     tuned = tmp_path / "tuned.pt"
     result = run_vpr("finetune", "--model", trained, "--train", tmp_path / "room_b.ply", "-o", tuned,
@@ -66,6 +70,7 @@ def test_train_then_finetune_on_a_labelled_ply(tmp_path):
     assert adapted.name == "tiny-finetuned" and adapted.pipeline.height == 64
     assert adapted.pipeline.layer_scheme == "geometric"   # a fine-tuned model keeps its map settings
     assert adapted.metadata["train_scans"] == ["room_b"]
+    assert adapted.pipeline.elevation_band_deg == bundle.pipeline.elevation_band_deg   # the same room's extent
     # --vote: the neighbourhood vote trained after the head, and the rule that uses it.
     assert adapted.vote is not None and adapted.pipeline.unprojection == "voted"
     assert adapted.metadata["vote_scans"] == ["room_a"]

@@ -194,3 +194,22 @@ def test_a_job_reads_the_scans_intensity_unless_told_not_to(acme, tmp_path):
     scores_read = np.load(io.BytesIO(acme.artifact(read["id"], "scores")))
     scores_ignored = np.load(io.BytesIO(acme.artifact(ignored["id"], "scores")))
     assert not np.array_equal(scores_read, scores_ignored)
+
+
+def test_a_job_keeps_the_points_outside_the_models_elevations_and_says_so(acme, tmp_path):
+    from bench.empty_room import bare_room
+    from model.checkpoint import load_bundle
+
+    corridor = tmp_path / "corridor.npy"
+    np.save(corridor, bare_room(30_000, low_deg=-85.0).astype(np.float32))
+    job = acme.wait(acme.submit(acme.upload(corridor)["id"])["id"])
+    assert job["state"] == "succeeded", job
+    report = json.loads(acme.artifact(job["id"], "report"))
+    labels = np.load(io.BytesIO(acme.artifact(job["id"], "labels")))
+    points = np.load(corridor).astype(np.float64)
+    elevation = np.degrees(np.arcsin(points[:, 2] / np.linalg.norm(points, axis=1)))
+    low, high = load_bundle().pipeline.elevation_band_deg
+    outside = (elevation < low) | (elevation > high)
+    assert report["points_outside_band_kept"] == int(outside.sum()) > 0
+    assert np.all(labels[outside] == 0)
+    assert any("outside the elevations" in warning for warning in report["warnings"])

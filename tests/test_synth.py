@@ -397,3 +397,38 @@ def test_an_aimed_reflector_mirrors_the_scanner_ray_onto_its_target():
     assert aimed_normal(center, 2.0 * center) is None             # straight behind: grazing
     assert aimed_normal(center, center + [0.0, 0.0, 0.5]) is None  # too near
     assert aimed_normal(center, np.array([6.0, 2.0, -20.0])) is None  # a floor-like plane, not a window
+
+
+def test_a_wide_field_of_view_is_drawn_last_so_every_other_parameter_stays_as_it_was():
+    wide = ScannerRanges().with_wide_field_of_view()
+    for seed in range(10):
+        narrow_params = randomize(np.random.default_rng(seed))
+        wide_params = randomize(np.random.default_rng(seed), ranges=wide)
+        assert (narrow_params.elevation_min_deg, narrow_params.elevation_max_deg) == (-40.0, 60.0)
+        assert -72.0 <= wide_params.elevation_min_deg <= -40.0 and 60.0 <= wide_params.elevation_max_deg <= 90.0
+        assert replace(wide_params, elevation_min_deg=-40.0, elevation_max_deg=60.0) == narrow_params
+
+
+def test_cli_field_of_view_options(tmp_path):
+    from cli import synth_command
+
+    parser = argparse.ArgumentParser(prog="vpr")
+    synth_command.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["synth", "-o", str(tmp_path / "fixed"), "--kinds", "plant_room", "--step", "2.0",
+                              "--elevation", "-60", "90"])
+    assert args.func(args) == 0
+    scanner = json.loads((tmp_path / "fixed" / "plant_room_000000.json").read_text())["scanner"]
+    assert (scanner["elevation_min_deg"], scanner["elevation_max_deg"]) == (-60.0, 90.0)
+    points = np.load(tmp_path / "fixed" / "plant_room_000000.npy")[:, :3]
+    elevation = np.degrees(np.arcsin(points[:, 2] / np.linalg.norm(points, axis=1)))
+    assert elevation.min() < -50 and elevation.max() > 70      # floor and ceiling near the poles
+    args = parser.parse_args(["synth", "-o", str(tmp_path / "wide"), "--kinds", "office", "--step", "2.0",
+                              "--count", "3", "--wide-elevation"])
+    assert args.func(args) == 0
+    lows = {json.loads(p.read_text())["scanner"]["elevation_min_deg"] for p in (tmp_path / "wide").glob("*.json")}
+    assert len(lows) == 3 and all(-72.0 <= low <= -40.0 for low in lows)
+    bad = parser.parse_args(["synth", "-o", str(tmp_path), "--elevation", "60", "-40"])
+    with pytest.raises(ScanInputError, match="--elevation"):
+        bad.func(bad)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["synth", "-o", str(tmp_path), "--elevation", "-60", "90", "--wide-elevation"])

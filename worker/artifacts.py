@@ -67,6 +67,7 @@ class ArtifactWriter:
             "points_in": n, "points_removed": result.removed, "points_out": n - result.removed,
             "removed_share": result.removed / n if n else 0.0,
             "points_at_origin_kept": result.dropped_zero_range,
+            "points_outside_band_kept": int(getattr(result, "outside_band", 0)),
             "threshold": result.threshold,
             "rule": self.bundle.pipeline.unprojection,
             "intensity_used": bool(getattr(result, "intensity_used", False)),

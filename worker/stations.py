@@ -66,7 +66,8 @@ class StationParts:
             results.append(CleanResult(scores=part["scores"], labels=part["labels"], threshold=meta["threshold"],
                                        dropped_zero_range=meta["dropped"], seconds=meta["seconds"],
                                        stations=meta["stations"], warnings=meta["warnings"],
-                                       intensity_used=any(s.get("intensity_used", False) for s in meta["stations"])))
+                                       intensity_used=any(s.get("intensity_used", False) for s in meta["stations"]),
+                                       outside_band=sum(s.get("outside_band", 0) for s in meta["stations"])))
         return results
 
 

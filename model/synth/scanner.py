@@ -88,9 +88,22 @@ class ScannerRanges:
     echo_separation: tuple[float, float] = (0.4, 1.6)
     intensity_noise: tuple[float, float] = (0.03, 0.15)
     detection_threshold: tuple[float, float] = (2e-4, 1e-3)   # drawn log-uniformly
+    # The vertical field of view: None keeps the base params' (-40..+60, a Riegl VZ's). Drawn last,
+    # so that scans of the same seed draw every other parameter as they did before it existed.
+    elevation_min_deg: tuple[float, float] | None = None
+    elevation_max_deg: tuple[float, float] | None = None
 
     def with_fixed_step(self, step_deg: float) -> "ScannerRanges":
         return replace(self, step_deg=(step_deg, step_deg))
+
+    def with_wide_field_of_view(self) -> "ScannerRanges":
+        """Fields of view from a Riegl VZ's to a phase-based scanner's: the lowest elevation
+        -72..-40 degrees (Trimble X7 -72, Z+F 5016 -70, FARO Focus and Leica RTC360 -60, Leica
+        P50 -55), the highest +60..+90 (most reach the zenith)."""
+        return replace(self, elevation_min_deg=(-72.0, -40.0), elevation_max_deg=(60.0, 90.0))
+
+    def with_fixed_field_of_view(self, low_deg: float, high_deg: float) -> "ScannerRanges":
+        return replace(self, elevation_min_deg=(low_deg, low_deg), elevation_max_deg=(high_deg, high_deg))
 
 
 def randomize(rng: np.random.Generator, base: ScannerParams | None = None,
@@ -100,7 +113,7 @@ def randomize(rng: np.random.Generator, base: ScannerParams | None = None,
     ranges = ranges or ScannerRanges()
     step = float(rng.uniform(*ranges.step_deg))
     low, high = np.log(ranges.detection_threshold)
-    return replace(
+    params = replace(
         base,
         step_deg=step,
         jitter_deg=float(step * rng.uniform(*ranges.jitter_step_fraction)),
@@ -110,6 +123,11 @@ def randomize(rng: np.random.Generator, base: ScannerParams | None = None,
         intensity_noise=float(rng.uniform(*ranges.intensity_noise)),
         detection_threshold=float(np.exp(rng.uniform(low, high))),
     )
+    if ranges.elevation_min_deg is not None:
+        params = replace(params, elevation_min_deg=float(rng.uniform(*ranges.elevation_min_deg)))
+    if ranges.elevation_max_deg is not None:
+        params = replace(params, elevation_max_deg=float(rng.uniform(*ranges.elevation_max_deg)))
+    return params
 
 
 def pulse_directions(params: ScannerParams, rng: np.random.Generator | None = None) -> np.ndarray:
