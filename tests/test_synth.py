@@ -227,7 +227,7 @@ def test_randomized_scanner_varies_with_the_seed_and_stays_in_its_ranges():
     assert fixed.scanner.step_deg == 1.25
 
 
-@pytest.mark.parametrize("kind", ["no_reflector", "symmetric"])
+@pytest.mark.parametrize("kind", ["no_reflector", "symmetric", "bare_room"])
 def test_scenes_without_reflectors_have_no_virtual_points(kind):
     for seed in range(3):
         scan = generate_scan(kind, seed, ScannerParams(step_deg=1.0), randomize_scanner=False)
@@ -331,7 +331,7 @@ def test_cli_writes_scans_and_rejects_unknown_kinds(tmp_path, capsys):
 
 def test_scene_kinds_are_the_documented_ones():
     assert set(SCENE_KINDS) == {"street", "office", "plaza", "plant_room", "symmetric", "no_reflector",
-                                "random_reflectors"}
+                                "random_reflectors", "bare_room"}
 
 
 def test_random_reflectors_stand_free_in_a_stripped_layout():
@@ -432,3 +432,22 @@ def test_cli_field_of_view_options(tmp_path):
         bad.func(bad)
     with pytest.raises(SystemExit):
         parser.parse_args(["synth", "-o", str(tmp_path), "--elevation", "-60", "90", "--wide-elevation"])
+
+
+def test_bare_rooms_are_closed_boxes_around_the_scanner_of_every_shape():
+    # Every return lies on a box around the scanner (walls, floor, ceiling, columns): nothing
+    # stands in it, and shapes (room, corridor, hall) and heights vary. Scenes are turned by a
+    # random yaw, so a box's sides are measured along the principal axes of its points.
+    heights, narrowest = [], []
+    for seed in range(8):
+        scan = generate_scan("bare_room", seed, ScannerParams(step_deg=2.0), randomize_scanner=False)
+        assert scan.points[:, 2].min() < 0 < scan.points[:, 2].max()
+        centre = scan.points[:, :2].mean(axis=0)
+        axes = np.linalg.eigh((scan.points[:, :2] - centre).T @ (scan.points[:, :2] - centre))[1]
+        sides = (scan.points[:, :2] - centre) @ axes
+        scanner = -centre @ axes                    # the scanner (the origin) in the same frame
+        assert np.all(sides.min(axis=0) < scanner) and np.all(scanner < sides.max(axis=0))
+        heights.append(np.ptp(scan.points[:, 2]))
+        narrowest.append(np.ptp(sides, axis=0).min())
+    assert max(heights) > 2 * min(heights)          # rooms and halls
+    assert min(narrowest) < 4.5                      # a corridor

@@ -7,6 +7,7 @@ import numpy as np
 
 from model.synth.materials import Material
 from model.synth.scene import Scene
+from model.synth.scenes.bare_room import build_bare_room
 from model.synth.scenes.no_reflector import build_no_reflector
 from model.synth.scenes.office import build_office
 from model.synth.scenes.plant_room import build_plant_room
@@ -25,6 +26,7 @@ SCENE_BUILDERS: dict[str, SceneFunction] = {
     "symmetric": build_symmetric,
     "no_reflector": build_no_reflector,
     "random_reflectors": build_random_reflectors,
+    "bare_room": build_bare_room,
 }
 
 __all__ = ["SCENE_BUILDERS", "SceneFunction"]
