@@ -159,3 +159,17 @@ def test_vpr_evaluate_reads_the_intensity_beside_a_scan_and_names_the_scans_it_r
     with_intensity, geometry = figures[False]["pooled"], figures[True]["pooled"]
     assert with_intensity["refined"] == geometry["refined"]      # only the vote reads intensity
     assert with_intensity["model"] != geometry["model"]
+
+
+def test_vpr_evaluate_names_the_points_outside_the_models_elevations(tmp_path):
+    from bench.empty_room import bare_room
+
+    points = bare_room(30_000, low_deg=-85.0)
+    scan = tmp_path / "corridor.npy"
+    np.save(scan, np.column_stack([points, np.zeros(len(points))]).astype(np.float32))
+    out = tmp_path / "eval.json"
+    result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", str(scan), "--json", str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    warnings = json.loads(out.read_text())["warnings"]["corridor.npy"]
+    assert any("outside the elevations" in warning and "unjudged" in warning for warning in warnings)
