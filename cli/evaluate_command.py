@@ -56,8 +56,8 @@ def station_scores(scan, methods: list[str], bundle, origin=None,
     pose is taken from `origin`), and the warnings of model.clean.station_points. `intensity`:
     the file's, for a model with an intensity vote."""
     from model.clean import station_points
-    from model.elevation_band import inside_band, outside_band_warning
-    from model.method_scores import method_scores
+    from model.elevation_band import outside_band_warning
+    from model.method_scores import judged_mask, method_scores
 
     labels, scores, warnings = [], {m: [] for m in methods}, []
     for station in scan.station_list():
@@ -68,12 +68,11 @@ def station_scores(scan, methods: list[str], bundle, origin=None,
         station_labels = scan.labels[station.index]
         labels.append(station_labels)
         station_intensity = None if intensity is None else intensity[station.index]
-        if bundle is not None:
-            band = bundle.pipeline.elevation_band_deg
-            inside = inside_band(local, band)
-            if inside is not None:
-                warnings.append(outside_band_warning(int((~inside).sum()), len(local), band))
-        for method, values in method_scores(local, station_labels, methods, bundle, station_intensity).items():
+        inside = None if bundle is None else judged_mask(local, bundle)
+        if inside is not None:
+            warnings.append(outside_band_warning(int((~inside).sum()), len(local), bundle.pipeline.elevation_band_deg))
+        for method, values in method_scores(local, station_labels, methods, bundle, station_intensity,
+                                            inside).items():
             scores[method].append(values)
     return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}, warnings
 

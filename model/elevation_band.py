@@ -59,8 +59,14 @@ def scans_extent(point_sets, pole_snap_deg: float = 0.0) -> tuple[float, float] 
             low, high = min(low, float(elevation.min())), max(high, float(elevation.max()))
     if low > high:
         return None
-    low, high = max(-90.0, low - EDGE_MARGIN_DEG), min(90.0, high + EDGE_MARGIN_DEG)
+    low, high = widened(low, high)
     return (-90.0 if low <= -90.0 + pole_snap_deg else low), (90.0 if high >= 90.0 - pole_snap_deg else high)
+
+
+def widened(low: float, high: float) -> tuple[float, float]:
+    """A field of view from `low` to `high` degrees as a band: EDGE_MARGIN_DEG wider on both
+    sides, kept within -90..+90."""
+    return max(-90.0, low - EDGE_MARGIN_DEG), min(90.0, high + EDGE_MARGIN_DEG)
 
 
 def union(band: tuple[float, float] | None, other: tuple[float, float] | None) -> tuple[float, float] | None:

@@ -8,11 +8,22 @@ from model.elevation_band import inside_band
 from model.unprojection import UNPROJECTION_RULES
 
 
+# `inside` not given: method_scores checks the model's elevations itself.
+_UNCHECKED = object()
+
+
+def judged_mask(points: np.ndarray, bundle: ModelBundle) -> np.ndarray | None:
+    """The points the model judges (inside the elevations it was trained on), None for all."""
+    return inside_band(points, bundle.pipeline.elevation_band_deg)
+
+
 def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
-                  bundle: ModelBundle | None, intensity: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                  bundle: ModelBundle | None, intensity: np.ndarray | None = None,
+                  inside=_UNCHECKED) -> dict[str, np.ndarray]:
     """Scores of every method on one scan; the model runs once for all its unprojection rules.
     `labels` are used only by the ceilings (perfect cell labels, unprojected); `intensity` (input
-    order) only by a model's intensity vote."""
+    order) only by a model's intensity vote; `inside`: judged_mask(points, bundle) where the
+    caller has it already (the check is ~0.3 s at 10M points)."""
     from model.baselines.outlier_filters import radius_scores, statistical_scores
     from model.baselines.symmetry import symmetry_scores
 
@@ -25,7 +36,8 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
         from model.unprojection import cell_labels_from_points, unproject_eq5, unproject_nearest_sampled
 
         # The model judges the elevations it was trained on; points outside score 0, as in `vpr clean`.
-        inside = inside_band(points, bundle.pipeline.elevation_band_deg)
+        if inside is _UNCHECKED:
+            inside = judged_mask(points, bundle)
         judged = (points, labels, intensity) if inside is None else (
             points[inside], labels[inside], None if intensity is None else np.asarray(intensity)[inside])
         prepared = prepare(judged[0], bundle.pipeline, bundle.network.config.path_levels)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from cli.inputs import labelled_files
 from model.checkpoint import load_bundle, save_bundle
-from model.elevation_band import EDGE_MARGIN_DEG
+from model.elevation_band import widened
 from model.synth.scanner import ScannerParams
 from model.training import with_training_band
 
@@ -27,7 +27,7 @@ args = parser.parse_args()
 bundle = load_bundle(args.model)
 if args.generator:
     scanner = ScannerParams()
-    band = (scanner.elevation_min_deg - EDGE_MARGIN_DEG, scanner.elevation_max_deg + EDGE_MARGIN_DEG)
+    band = widened(scanner.elevation_min_deg, scanner.elevation_max_deg)
 else:
     band = with_training_band(bundle.pipeline.model_copy(update={"elevation_band_deg": None}),
                               labelled_files(args.scans)).elevation_band_deg

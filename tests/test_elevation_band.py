@@ -84,3 +84,10 @@ def test_a_bare_corridor_scanned_over_a_wide_field_of_view_loses_almost_nothing(
     # empty in all its training scans, were full (docs/RESULTS.md, "Scanners with a wider field of view").
     result = clean_points(bare_room(count), load_bundle(WEIGHTS / "default.pt"))
     assert result.removed / count <= 0.002
+
+
+def test_a_field_of_view_is_widened_by_the_jitter_margin_within_the_poles():
+    from model.elevation_band import EDGE_MARGIN_DEG, widened
+
+    assert widened(-40.0, 60.0) == (-40.0 - EDGE_MARGIN_DEG, 60.0 + EDGE_MARGIN_DEG)
+    assert widened(-89.9, 90.0) == (-90.0, 90.0)
