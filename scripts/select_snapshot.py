@@ -31,13 +31,19 @@ def main() -> None:
     parser.add_argument("--snapshots", type=Path, help="default: the run's MODEL.snapshots/")
     parser.add_argument("--min-step", type=int, default=0, help="only snapshots from this step on")
     parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_VALIDATION_GROUPS)})")
+    parser.add_argument("--with-run-best", action="store_true",
+                        help="also the run's own network (its best pooled validation step), which often "
+                             "falls between snapshots")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
     directory = args.snapshots or snapshot_dir(args.model.with_suffix(".ckpt"))
-    snapshots = [path for path in sorted(directory.glob("step_*.pt"))
-                 if int(path.stem.removeprefix("step_")) >= args.min_step]
-    if not snapshots:
+    candidates = {int(path.stem.removeprefix("step_")): torch.load(path, weights_only=True)
+                  for path in sorted(directory.glob("step_*.pt"))}
+    if args.with_run_best:
+        candidates.setdefault(run_best_step(bundle), {k: v.clone() for k, v in bundle.network.state_dict().items()})
+    candidates = {step: weights for step, weights in sorted(candidates.items()) if step >= args.min_step}
+    if not candidates:
         raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
     loader = SampleLoader(pipeline, bundle.network.config.path_levels, None)
@@ -45,19 +51,26 @@ def main() -> None:
               for name, paths in (validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS))}
     scored = []
     print("| step | " + " | ".join(groups) + " | mean |\n|---|" + "---|" * (len(groups) + 1))
-    for path in snapshots:
-        bundle.network.load_state_dict(torch.load(path, weights_only=True))
+    for step, weights in candidates.items():
+        bundle.network.load_state_dict(weights)
         f1 = {name: validate(bundle.network, samples, pipeline)["f1"] for name, samples in groups.items()}
-        step = int(path.stem.removeprefix("step_"))
         scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values())))})
         print(f"| {step} | " + " | ".join(f"{v:.3f}" for v in f1.values()) + f" | {scored[-1]['mean_f1']:.3f} |", flush=True)
     best = max(scored, key=lambda s: s["mean_f1"])
-    bundle.network.load_state_dict(torch.load(directory / f"step_{best['step']:06d}.pt", weights_only=True))
+    bundle.network.load_state_dict(candidates[best["step"]])
     bundle.network.eval()
     bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": "mean of the validation groups' F1",
                                         "snapshots": scored}
     print(f"keeping step {best['step']} (mean F1 {best['mean_f1']:.4f})")
     print(args.output, save_bundle(bundle, args.output))
+
+
+def run_best_step(bundle) -> int:
+    """The step whose network a run's model file holds: its best pooled validation F1."""
+    history = [entry for entry in bundle.metadata.get("history", []) if "f1" in entry]
+    if not history:
+        raise SystemExit("the run's model file records no validation history: its network's step is unknown")
+    return int(max(history, key=lambda entry: entry["f1"])["step"])
 
 
 if __name__ == "__main__":

@@ -187,6 +187,18 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     chosen = torch.load(snapshot_dir(checkpoint) / f"step_{kept['step']:06d}.pt", weights_only=True)
     assert all(torch.equal(chosen[k], v) for k, v in load_bundle(out).network.state_dict().items())
 
+    # --with-run-best: the run file's own network joins, at the best step of its validation
+    # history (here step 3, which no snapshot holds; its weights are step 6's, so are its scores).
+    history = [{"step": 3, "f1": 0.7}, {"step": 6, "f1": 0.6}]
+    save_bundle(ModelBundle("run", PIPELINE, network.eval(), metadata={"history": history}), tmp_path / "run.pt")
+    result = subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
+                             "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}", "--with-run-best"],
+                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    scored = {s["step"]: s["groups"] for s in load_bundle(out).metadata["kept_snapshot"]["snapshots"]}
+    assert sorted(scored) == [2, 3, 4, 6] and scored[3] == scored[6]
+
 
 def test_a_training_file_with_a_sensor_pose_is_read_in_the_sensor_frame(tmp_path):
     from model.training import load_labelled
