@@ -8,7 +8,8 @@
 # best mean over the validation groups, and the head: vpr-cpu-v9. Then the neighbourhood vote on 168
 # scans neither the network nor the head saw: vpr-cpu-v10. Then, on the same scans, the intensity
 # vote for scans that carry intensity: vpr-cpu-v11. Then stage 8 on a wider field of view and its
-# heads anew: vpr-cpu-v13, the default. About 7.5 h on 2 CPU cores.
+# heads anew: vpr-cpu-v13. Then stage 9 with bare rooms, with and without reflectors, and its heads
+# anew: vpr-cpu-v14, the default. About 8.5 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -73,6 +74,20 @@ PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v10.pt" 
 [ -f "$RUNS/cpu_v11.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py model/weights/default.pt -o "$RUNS/cpu_v11.pt" \
     --intensity --name vpr-cpu-v11 --scans "$DATA/stack" "$DATA/rr_stack" "$DATA"/base_stack/* --val "$DATA/val" "$DATA/rr_val"
 cp "$RUNS/cpu_v11.pt" model/weights/default.pt
+# The heads anew on a fine-tuned network (stages 8 and 9): the refinement head, the geometry vote,
+# the rule and threshold (installed), then the intensity vote, installed as the default.
+# heads_anew VERSION NETWORK "HEAD SCANS" "VALIDATION SCANS" "VOTE SCANS"
+heads_anew() {
+    local version=$1 network=$2 refine=$3 val=$4 stack=$5
+    [ -f "$RUNS/cpu_${version}_head.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$network" \
+        -o "$RUNS/cpu_${version}_head.pt" --name "vpr-cpu-$version" --refine $refine --val $val --steps 36000 --hidden 64
+    [ -f "$RUNS/cpu_${version}_vote.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_${version}_head.pt" \
+        -o "$RUNS/cpu_${version}_vote.pt" --name "vpr-cpu-$version" --scans $stack --val $val
+    PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_${version}_vote.pt" --val $val   # installs it
+    [ -f "$RUNS/cpu_${version}.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py model/weights/default.pt \
+        -o "$RUNS/cpu_${version}.pt" --intensity --name "vpr-cpu-$version" --scans $stack --val $val
+    cp "$RUNS/cpu_${version}.pt" model/weights/default.pt
+}
 # Stage 8: a wider vertical field of view (vpr synth --wide-elevation: lowest -72..-40, highest
 # +60..+90 degrees) beside earlier -40..+60 scans; the snapshot with the best mean over five
 # validation groups, the elevations judged recorded, then head, vote, rule and intensity vote
@@ -99,12 +114,27 @@ STACK8="$DATA/stack $DATA/rr_stack $DATA/base_stack/* $DATA/stack_wide $DATA/rr_
     --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide"
 PYTHONPATH=. .venv/bin/python scripts/record_elevation_band.py "$RUNS/net_v13_kept.pt" --scans "$DATA/train_wide" \
     "$DATA/rr_train_wide" "$DATA"/base_train_wide/* "$DATA/train_replay" "$DATA/rr_train_replay"
-[ -f "$RUNS/cpu_v13_head.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$RUNS/net_v13_kept.pt" \
-    -o "$RUNS/cpu_v13_head.pt" --name vpr-cpu-v13 --refine "$DATA/refine" "$DATA/refine2" "$DATA/refine3" "$DATA/rr_refine" \
-    "$DATA/refine_wide" "$DATA/rr_refine_wide" --val $VAL8 --steps 36000 --hidden 64
-[ -f "$RUNS/cpu_v13_vote.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_v13_head.pt" \
-    -o "$RUNS/cpu_v13_vote.pt" --name vpr-cpu-v13 --scans $STACK8 --val $VAL8
-PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_v13_vote.pt" --val $VAL8   # installs it
-[ -f "$RUNS/cpu_v13.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py model/weights/default.pt -o "$RUNS/cpu_v13.pt" \
-    --intensity --name vpr-cpu-v13 --scans $STACK8 --val $VAL8
-cp "$RUNS/cpu_v13.pt" model/weights/default.pt
+REFINE8="$DATA/refine $DATA/refine2 $DATA/refine3 $DATA/rr_refine $DATA/refine_wide $DATA/rr_refine_wide"
+heads_anew v13 "$RUNS/net_v13_kept.pt" "$REFINE8" "$VAL8" "$STACK8"
+# Stage 9: rooms. Bare rooms, corridors and halls (`bare_room`) and the same with free-standing
+# reflectors (`bare_room_reflectors`), at a wide and at the -40..+60 field of view, beside stage 8's
+# scans; the network with the best mean over six validation groups (stage 8's five + rooms_val,
+# the run's own best step among the candidates), then head, vote, rule and intensity vote anew: vpr-cpu-v14.
+rooms=bare_room,bare_room_reflectors
+$VPR synth -o "$DATA/rooms_train" --kinds $rooms --count 32 --seed 400 --wide-elevation
+$VPR synth -o "$DATA/rooms_train_narrow" --kinds $rooms --count 16 --seed 450
+$VPR synth -o "$DATA/rooms_val" --kinds $rooms --count 3 --seed 520 --wide-elevation
+$VPR synth -o "$DATA/rooms_refine" --kinds $rooms --count 8 --seed 330 --wide-elevation
+$VPR synth -o "$DATA/rooms_refine_narrow" --kinds $rooms --count 4 --seed 340
+$VPR synth -o "$DATA/rooms_stack" --kinds $rooms --count 4 --seed 230 --wide-elevation
+$VPR synth -o "$DATA/rooms_stack_narrow" --kinds $rooms --count 2 --seed 240
+VAL9="$VAL8 $DATA/rooms_val"
+STACK9="$STACK8 $DATA/rooms_stack $DATA/rooms_stack_narrow"
+[ -f "$RUNS/net_v14.pt" ] || $VPR finetune --model "$RUNS/cpu_v13.pt" --train "$DATA/train_wide" "$DATA/rr_train_wide" \
+    "$DATA"/base_train_wide/* "$DATA/train_replay" "$DATA/rr_train_replay" "$DATA/rooms_train" "$DATA/rooms_train_narrow" \
+    --val $VAL9 --refine "$DATA/val" --refine-steps 200 --refine-hidden 64 -o "$RUNS/net_v14.pt" --steps 1200 --lr 2e-4 \
+    --name vpr-cpu-v14 --snapshot-every 300
+[ -f "$RUNS/net_v14_kept.pt" ] || PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py "$RUNS/net_v14.pt" --with-run-best \
+    -o "$RUNS/net_v14_kept.pt" --group "val=$DATA/val" --group "rr_val=$DATA/rr_val" --group "base_val=$DATA/base_val/*" \
+    --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide" --group "rooms_val=$DATA/rooms_val"
+heads_anew v14 "$RUNS/net_v14_kept.pt" "$REFINE8 $DATA/rooms_refine $DATA/rooms_refine_narrow" "$VAL9" "$STACK9"
