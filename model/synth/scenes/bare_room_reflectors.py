@@ -3,7 +3,7 @@ planar reflectors standing free where the scanner sees them (`reflector_placemen
 
 Bare rooms alone teach a model that a lone flat surface in an open room is real: trained on
 them and on nothing like them with glass, it kept bare walls but missed most free-standing
-panes in a real plant room's geometry (docs/RESULTS.md, "Bare rooms"). The same rooms with
+panes in a real plant room's geometry (docs/RESULTS.md, "Rooms"). The same rooms with
 panes, mirrors and water sheets in them keep both lessons in one scene: the walls facing each
 other are real, the copy of a wall behind a pane is not.
 """
