@@ -38,11 +38,14 @@ def main() -> None:
     set_cpu_threads()
     bundle = load_bundle(args.model)
     directory = args.snapshots or snapshot_dir(args.model.with_suffix(".ckpt"))
-    candidates = {int(path.stem.removeprefix("step_")): torch.load(path, weights_only=True)
-                  for path in sorted(directory.glob("step_*.pt"))}
-    if args.with_run_best:
-        candidates.setdefault(run_best_step(bundle), {k: v.clone() for k, v in bundle.network.state_dict().items()})
-    candidates = {step: weights for step, weights in sorted(candidates.items()) if step >= args.min_step}
+    # Only the snapshots from --min-step on are read (each is a whole network's weights).
+    candidates = {step: torch.load(path, weights_only=True) for step, path in
+                  ((int(path.stem.removeprefix("step_")), path) for path in sorted(directory.glob("step_*.pt")))
+                  if step >= args.min_step}
+    run_step = run_best_step(bundle) if args.with_run_best else -1
+    if run_step >= args.min_step:
+        candidates.setdefault(run_step, {k: v.clone() for k, v in bundle.network.state_dict().items()})
+    candidates = dict(sorted(candidates.items()))
     if not candidates:
         raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
