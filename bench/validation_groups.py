@@ -10,6 +10,8 @@ synthetic scans cut to a sector and used as point-cloud base scenes with random 
 all scans, the group with the most ghosts would decide; the mean weighs each the same. Each model
 is scored with its own rule and threshold, and reads the scans' intensity where it has an
 intensity vote (as `vpr clean` does); `--no-intensity` scores it by geometry alone.
+`--flip-average` runs each model with the network averaged over the map and its mirror image
+(PipelineConfig.flip_average; docs/RESULTS.md, "Flip averaging").
 """
 from __future__ import annotations
 
@@ -28,12 +30,15 @@ from model.intensity import sorted_rank
 from model.training import SampleLoader, load_labelled_intensity
 
 
-def group_figures(model: Path, groups: list[tuple[str, list[Path]]], intensity: bool = True) -> dict:
+def group_figures(model: Path, groups: list[tuple[str, list[Path]]], intensity: bool = True,
+                  flip_average: bool = False) -> dict:
     bundle = load_bundle(model).eval()
+    if flip_average:
+        bundle.pipeline = bundle.pipeline.model_copy(update={"flip_average": True})
     loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
     intensity = intensity and bundle.reads_intensity()
     figures = {"model": bundle.name, "rule": bundle.pipeline.unprojection, "threshold": bundle.pipeline.threshold,
-               "intensity": intensity, "groups": {}}
+               "intensity": intensity, "flip_average": bundle.pipeline.flip_average, "groups": {}}
     for name, paths in groups:
         labels, removed = [], []
         for path in paths:
@@ -54,6 +59,7 @@ def main() -> None:
     parser.add_argument("--group", action="append", help=f"NAME=DIR or NAME=DIR/* (default: {' '.join(DEFAULT_VALIDATION_GROUPS)})")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--no-intensity", action="store_true", help="geometry alone, for models with an intensity vote")
+    parser.add_argument("--flip-average", action="store_true", help="the network averaged over the map and its mirror image")
     args = parser.parse_args()
     set_cpu_threads()
     groups = [validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS)]
@@ -61,7 +67,7 @@ def main() -> None:
     print("| model | rule, threshold | " + " | ".join(name for name, _ in groups) + " | mean |")
     print("|---|---|" + "---|" * (len(groups) + 1))
     for model in args.models:
-        figures = group_figures(model, groups, not args.no_intensity)
+        figures = group_figures(model, groups, not args.no_intensity, args.flip_average)
         results.append({"file": str(model), **figures})
         cells = " | ".join(f"{g['f1']:.3f} (P {g['precision']:.3f})" for g in figures["groups"].values())
         print(f"| {figures['model']}{' (intensity)' if figures['intensity'] else ''} | {figures['rule']}, {figures['threshold']} | {cells} | {figures['mean_f1']:.3f} |",

@@ -24,6 +24,11 @@ class PipelineConfig(BaseModel):
     paths: PathConfig = PathConfig()
     unprojection: Literal["eq5", "nearest_sampled", "refined", "voted"] = "nearest_sampled"
     threshold: float = Field(0.5, ge=0.0, le=1.0)
+    # Test-time flip: the network also judges the horizontally flipped map (the map of the cloud
+    # mirrored in y, as training flips half its samples), and its cell probabilities and last
+    # tokens are the mean of the two. The network is not mirror-symmetric, so the two judgements
+    # differ where it is unsure; costs one more network pass (docs/RESULTS.md, "Flip averaging").
+    flip_average: bool = Field(False, description="average the network over the map and its mirror image")
     # Robustness ablations of the paper's Table 2b only; both 0 in every shipped model.
     normal_noise_deg: float = Field(0.0, ge=0.0, description="tilt every normal by U[0, this] degrees")
     normal_outliers: float = Field(0.0, ge=0.0, le=1.0, description="share of normals tilted 30-50 degrees")

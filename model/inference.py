@@ -42,13 +42,21 @@ def neighbourhood_max(image: np.ndarray) -> np.ndarray:
 
 @torch.inference_mode()
 def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarray, np.ndarray]:
-    """(prob (L, H, W), last tokens (T, H, W, C)) for one scan."""
+    """(prob (L, H, W), last tokens (T, H, W, C)) for one scan; with the bundle's `flip_average`
+    the mean of the network's judgement of the map and of its mirror image, flipped back."""
     features = torch.from_numpy(prepared.features)[None]
     paths = [batch_csr([keys]) for keys in prepared.keys]
     logits, cell_feats = bundle.network(features, paths, return_features=True)
-    prob = torch.sigmoid(logits[0]).numpy()
-    prob = np.where(prepared.layer_map.valid, prob, 0.0).astype(np.float32)
-    return prob, cell_feats[0].numpy()
+    prob = torch.sigmoid(logits[0])
+    cell_feats = cell_feats[0]
+    if bundle.pipeline.flip_average:
+        mirrored = torch.from_numpy(np.ascontiguousarray(prepared.features[..., ::-1]))[None]
+        mirrored_paths = [batch_csr([keys.flipped()]) for keys in prepared.keys]
+        logits, feats = bundle.network(mirrored, mirrored_paths, return_features=True)
+        prob = 0.5 * (prob + torch.sigmoid(logits[0]).flip(-1))        # (L, H, W): W last
+        cell_feats = 0.5 * (cell_feats + feats[0].flip(2))             # (T, H, W, C): W third
+    prob = np.where(prepared.layer_map.valid, prob.numpy(), 0.0).astype(np.float32)
+    return prob, cell_feats.numpy()
 
 
 @torch.inference_mode()

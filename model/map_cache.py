@@ -82,7 +82,9 @@ def entry_key(path: Path, pipeline, levels, kind: str) -> str:
         "format": FORMAT, "kind": kind, "code": code_digest(),
         "file": {"path": str(Path(path).resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns},
         "origin": sidecar_text(path),       # where the scanner stood, for files without a pose
-        "pipeline": pipeline.model_dump(mode="json", exclude={"threshold", "unprojection", "elevation_band_deg"}),
+        # Settings applied after the map is prepared do not key it.
+        "pipeline": pipeline.model_dump(mode="json", exclude={"threshold", "unprojection", "elevation_band_deg",
+                                                              "flip_average"}),
         "levels": [int(level) for level in levels],
     }
     return hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:32]

@@ -108,6 +108,18 @@ class PathKeys:
     def num_pixels(self) -> int:
         return self.height * self.width
 
+    def flipped(self) -> "PathKeys":
+        """The keys of the horizontally flipped map (u -> W - 1 - u on this grid), which is the map
+        of the cloud mirrored in y: training flips samples with it, and inference with
+        `flip_average` runs the network on both (tests/test_training.py checks the mirror)."""
+        w = self.width
+
+        def mirror(flat):
+            return (flat // w) * w + (w - 1 - flat % w)
+        row, col = mirror(self.row), mirror(self.col)
+        order = np.lexsort((col, row))
+        return PathKeys(row=row[order], col=col[order], height=self.height, width=w)
+
     def padded(self) -> tuple[np.ndarray, np.ndarray]:
         counts = np.bincount(self.row, minlength=self.num_pixels)
         k_max = int(counts.max()) if self.row.size else 0

@@ -224,38 +224,36 @@ class SampleLoader:
         return sample
 
 
-def _flip_keys(keys: PathKeys) -> PathKeys:
-    w = keys.width
-    def mirror(flat):
-        return (flat // w) * w + (w - 1 - flat % w)
-    row, col = mirror(keys.row), mirror(keys.col)
-    order = np.lexsort((col, row))
-    return PathKeys(row=row[order], col=col[order], height=keys.height, width=w)
-
-
 def network_inputs(sample: NetworkSample, flip: bool):
     features, cells, valid, keys = sample.features, sample.cells, sample.valid, sample.keys
     if flip:
         features, cells, valid = features[..., ::-1], cells[..., ::-1], valid[..., ::-1]
-        keys = [_flip_keys(k) for k in keys]
+        keys = [k.flipped() for k in keys]
     return (torch.from_numpy(np.ascontiguousarray(features))[None],
             [batch_csr([k]) for k in keys],
             torch.from_numpy(np.ascontiguousarray(cells))[None],
             torch.from_numpy(np.ascontiguousarray(valid))[None])
 
 
-def validate(network: VirtualPointNet, samples: list[Sample], pipeline: PipelineConfig) -> dict:
-    """Pooled point-level metrics with the nearest-sampled-range unprojection."""
+def network_point_scores(network: VirtualPointNet, samples: list[Sample],
+                         pipeline: PipelineConfig) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(labels, scores) per sample: the network alone, its cells unprojected to the points by the
+    nearest sampled range. Leaves the network in training mode, as validation during a run needs."""
     bundle = ModelBundle("validation", pipeline, network)
     network.eval()
-    labels, predicted = [], []
+    labels, scores = [], []
     for sample in samples:
         prob, _ = predict_cells(bundle, sample.prepared)
-        scores = unproject_nearest_sampled(sample.prepared.layer_map, prob)
+        scores.append(unproject_nearest_sampled(sample.prepared.layer_map, prob))
         labels.append(sample.labels)
-        predicted.append(scores >= pipeline.threshold)
     network.train()
-    return point_metrics(np.concatenate(labels), np.concatenate(predicted))
+    return labels, scores
+
+
+def validate(network: VirtualPointNet, samples: list[Sample], pipeline: PipelineConfig) -> dict:
+    """Pooled point-level metrics with the nearest-sampled-range unprojection."""
+    labels, scores = network_point_scores(network, samples, pipeline)
+    return point_metrics(np.concatenate(labels), np.concatenate(scores) >= pipeline.threshold)
 
 
 def _record(entry: dict, record: Callable[[dict], None] | None, log: Callable[[str], None],

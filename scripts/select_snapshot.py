@@ -6,7 +6,12 @@
 A run keeps the network of its best validation step by F1 pooled over all validation scans,
 which the group with the most ghosts decides; here each group (cli.inputs.DEFAULT_VALIDATION_GROUPS:
 the ordinary kinds, free-standing reflectors, unseen geometry) weighs the same. Each snapshot's
-network is scored alone (nearest sampled range, threshold 0.5), as during training. The output is
+network is scored alone (nearest sampled range), by default at threshold 0.5 as during training;
+`--score best-f1` takes each group's best pooled F1 over thresholds 0.30-0.90 instead. The heads
+trained on the kept network set its threshold anew, so a network that is only calibrated
+differently is no worse: at 0.5, neighbouring snapshots of one run differed mostly in precision
+(docs/RESULTS.md, "Rooms"). `--flip-average` scores each network averaged over the map and its
+mirror image (PipelineConfig.flip_average) and keeps that setting in the output. The output is
 the run's model file with the kept network; its head still needs training on it
 (scripts/retrain_head.py).
 """
@@ -21,7 +26,8 @@ import torch
 from cli.inputs import DEFAULT_VALIDATION_GROUPS, validation_group
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
-from model.training import SampleLoader, snapshot_dir, validate
+from model.evaluation import point_metrics
+from model.training import SampleLoader, best_threshold_point, network_point_scores, snapshot_dir
 
 
 def main() -> None:
@@ -34,6 +40,10 @@ def main() -> None:
     parser.add_argument("--with-run-best", action="store_true",
                         help="also the run's own network (its best pooled validation step), which often "
                              "falls between snapshots")
+    parser.add_argument("--score", choices=SCORES, default="f1",
+                        help="f1: each group's pooled F1 at 0.5; best-f1: at its best threshold in 0.30-0.90")
+    parser.add_argument("--flip-average", action="store_true",
+                        help="score and keep the network averaged over the map and its mirror image")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
@@ -48,6 +58,8 @@ def main() -> None:
     candidates = dict(sorted(candidates.items()))
     if not candidates:
         raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
+    if args.flip_average:
+        bundle.pipeline = bundle.pipeline.model_copy(update={"flip_average": True})
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
     loader = SampleLoader(pipeline, bundle.network.config.path_levels, None)
     groups = {name: [loader.load(path) for path in paths]
@@ -56,16 +68,28 @@ def main() -> None:
     print("| step | " + " | ".join(groups) + " | mean |\n|---|" + "---|" * (len(groups) + 1))
     for step, weights in candidates.items():
         bundle.network.load_state_dict(weights)
-        f1 = {name: validate(bundle.network, samples, pipeline)["f1"] for name, samples in groups.items()}
+        f1 = {name: group_score(bundle.network, samples, pipeline, args.score) for name, samples in groups.items()}
         scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values())))})
         print(f"| {step} | " + " | ".join(f"{v:.3f}" for v in f1.values()) + f" | {scored[-1]['mean_f1']:.3f} |", flush=True)
     best = max(scored, key=lambda s: s["mean_f1"])
     bundle.network.load_state_dict(candidates[best["step"]])
     bundle.network.eval()
-    bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": "mean of the validation groups' F1",
+    bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": f"mean of the validation groups' {SCORES[args.score]}",
                                         "snapshots": scored}
     print(f"keeping step {best['step']} (mean F1 {best['mean_f1']:.4f})")
     print(args.output, save_bundle(bundle, args.output))
+
+
+SCORES = {"f1": "F1 at 0.5", "best-f1": "best F1 over thresholds 0.30-0.90"}
+
+
+def group_score(network, samples, pipeline, score: str) -> float:
+    """One validation group's pooled F1 for the network alone: at the pipeline's threshold (0.5),
+    or at the group's best threshold (`best-f1`)."""
+    labels, scores = network_point_scores(network, samples, pipeline)
+    if score == "best-f1":
+        return float(best_threshold_point(labels, scores)["f1"])
+    return float(point_metrics(np.concatenate(labels), np.concatenate(scores) >= pipeline.threshold)["f1"])
 
 
 def run_best_step(bundle) -> int:

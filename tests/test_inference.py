@@ -154,3 +154,23 @@ def test_a_bundle_with_another_rule_takes_the_threshold_calibrated_for_it():
         bundle.with_rule("refined")
     with pytest.raises(ScanInputError, match="unknown unprojection rule"):
         bundle.with_rule("closest")
+
+
+def test_flip_averaging_judges_a_map_and_its_mirror_image_alike():
+    """With `flip_average` the network's judgement is the mean over the map and its mirror image,
+    so the mirrored map gets the mirror image of the judgement (exactly: flipping twice is the
+    identity), where the network alone gives no such symmetry."""
+    from dataclasses import replace
+
+    bundle = plumbing_bundle()
+    points, _ = mirror_room()
+    prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+    mirrored = replace(prepared, features=np.ascontiguousarray(prepared.features[..., ::-1]),
+                       keys=[keys.flipped() for keys in prepared.keys])
+    both = prepared.layer_map.valid & prepared.layer_map.valid[..., ::-1]
+    plain = inference.predict_cells(bundle, prepared)
+    bundle.pipeline = bundle.pipeline.model_copy(update={"flip_average": True})
+    averaged, averaged_mirrored = inference.predict_cells(bundle, prepared), inference.predict_cells(bundle, mirrored)
+    assert np.allclose(averaged_mirrored[1], averaged[1][:, :, ::-1], atol=1e-5)
+    assert np.allclose(np.where(both, averaged_mirrored[0][..., ::-1], 0), np.where(both, averaged[0], 0), atol=1e-6)
+    assert not np.allclose(plain[1], averaged[1], atol=1e-5)

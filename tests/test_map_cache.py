@@ -80,8 +80,8 @@ def test_the_key_follows_the_file_and_the_settings(tmp_path):
     key = entry_key(scan, PIPELINE, LEVELS, "network")
     assert entry_key(scan, PIPELINE, LEVELS, "network") == key
     # What preparation does not read does not change it...
-    assert entry_key(scan, PIPELINE.model_copy(update={"threshold": 0.8, "unprojection": "eq5"}), LEVELS,
-                     "network") == key
+    assert entry_key(scan, PIPELINE.model_copy(update={"threshold": 0.8, "unprojection": "eq5", "flip_average": True}),
+                     LEVELS, "network") == key
     # ...everything it reads does.
     changed = [
         entry_key(scan, PIPELINE.model_copy(update={"height": 32}), LEVELS, "network"),

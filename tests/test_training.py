@@ -6,7 +6,7 @@ import torch
 from model.config import PipelineConfig
 from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import prepare
-from model.training import (Sample, TrainConfig, checkpoint_seconds, _flip_keys, learning_rate, network_inputs, network_sample,
+from model.training import (Sample, TrainConfig, checkpoint_seconds, learning_rate, network_inputs, network_sample,
                             train_network)
 from model.unprojection import cell_labels_from_points
 from tests.conftest import mirror_room
@@ -30,7 +30,7 @@ def test_a_flipped_map_is_the_map_of_the_mirrored_cloud():
     # The keys of the flipped map are those of the mirrored cloud on every level, up to the few
     # pairs whose sample sits within rounding of a pixel border.
     for keys, keys_mirrored in zip(direct.prepared.keys, mirrored.prepared.keys):
-        flipped = _flip_keys(keys)
+        flipped = keys.flipped()
         a = set(zip(flipped.row.tolist(), flipped.col.tolist()))
         b = set(zip(keys_mirrored.row.tolist(), keys_mirrored.col.tolist()))
         assert len(a ^ b) <= 0.02 * max(len(a), 1), (len(a), len(b), len(a ^ b))
@@ -198,6 +198,20 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     assert result.returncode == 0, result.stderr
     scored = {s["step"]: s["groups"] for s in load_bundle(out).metadata["kept_snapshot"]["snapshots"]}
     assert sorted(scored) == [2, 3, 4, 6] and scored[3] == scored[6]
+
+    # --score best-f1: each group at its best threshold in 0.30-0.90, which 0.5 is one of, so no
+    # group scores below its F1 at 0.5; the rule is recorded.
+    result = subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
+                             "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}", "--with-run-best",
+                             "--score", "best-f1"],
+                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    kept = load_bundle(out).metadata["kept_snapshot"]
+    assert kept["rule"] == "mean of the validation groups' best F1 over thresholds 0.30-0.90"
+    best_scored = {s["step"]: s["groups"] for s in kept["snapshots"]}
+    assert sorted(best_scored) == sorted(scored)
+    assert all(best_scored[step][g] >= scored[step][g] for step in scored for g in ("a", "b"))
 
 
 def test_a_training_file_with_a_sensor_pose_is_read_in_the_sensor_frame(tmp_path):
