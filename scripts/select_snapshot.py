@@ -11,7 +11,11 @@ network is scored alone (nearest sampled range), by default at threshold 0.5 as 
 trained on the kept network set its threshold anew, so a network that is only calibrated
 differently is no worse: at 0.5, neighbouring snapshots of one run differed mostly in precision
 (docs/RESULTS.md, "Rooms"). `--flip-average` scores each network averaged over the map and its
-mirror image (PipelineConfig.flip_average) and keeps that setting in the output. The output is
+mirror image (PipelineConfig.flip_average) and keeps that setting in the output.
+`--reflector-free NAME=DIR` (scans without ghosts, e.g. bare rooms) drops every snapshot whose
+network alone, at 0.5, removes more than `--max-removed` per cent of the group's points: F1 cannot
+weigh scans without ghosts, and one run's snapshots 100 steps apart removed 0.002 % and 9.5 % of
+the same bare rooms (docs/RESULTS.md, "A threshold-free snapshot choice"). The output is
 the run's model file with the kept network; its head still needs training on it
 (scripts/retrain_head.py).
 """
@@ -44,6 +48,10 @@ def main() -> None:
                         help="f1: each group's pooled F1 at 0.5; best-f1: at its best threshold in 0.30-0.90")
     parser.add_argument("--flip-average", action="store_true",
                         help="score and keep the network averaged over the map and its mirror image")
+    parser.add_argument("--reflector-free", action="append", default=[],
+                        help="NAME=DIR or NAME=DIR/*: scans without ghosts, a limit on what a snapshot may remove")
+    parser.add_argument("--max-removed", type=float, default=0.2,
+                        help="per cent of a --reflector-free group's points a snapshot may remove (default 0.2)")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
@@ -64,17 +72,28 @@ def main() -> None:
     loader = SampleLoader(pipeline, bundle.network.config.path_levels, None)
     groups = {name: [loader.load(path) for path in paths]
               for name, paths in (validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS))}
+    clean = {name: [loader.load(path) for path in paths]
+             for name, paths in (validation_group(spec) for spec in args.reflector_free)}
     scored = []
-    print("| step | " + " | ".join(groups) + " | mean |\n|---|" + "---|" * (len(groups) + 1))
+    print("| step | " + " | ".join([*groups, "mean", *(f"{name} removed" for name in clean)]) + " |\n|---|"
+          + "---|" * (len(groups) + 1 + len(clean)))
     for step, weights in candidates.items():
         bundle.network.load_state_dict(weights)
         f1 = {name: group_score(bundle.network, samples, pipeline, args.score) for name, samples in groups.items()}
-        scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values())))})
-        print(f"| {step} | " + " | ".join(f"{v:.3f}" for v in f1.values()) + f" | {scored[-1]['mean_f1']:.3f} |", flush=True)
-    best = max(scored, key=lambda s: s["mean_f1"])
+        removed = {name: removed_percent(bundle.network, samples, pipeline) for name, samples in clean.items()}
+        scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values()))),
+                       "removed_percent": removed, "eligible": all(v <= args.max_removed for v in removed.values())})
+        print(f"| {step} | " + " | ".join(f"{v:.3f}" for v in f1.values()) + f" | {scored[-1]['mean_f1']:.3f} |"
+              + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
+    eligible = [s for s in scored if s["eligible"]]
+    if not eligible:
+        raise SystemExit(f"no snapshot removes at most {args.max_removed} % of every reflector-free group "
+                         f"({', '.join(clean)}); nothing written")
+    best = max(eligible, key=lambda s: s["mean_f1"])
     bundle.network.load_state_dict(candidates[best["step"]])
     bundle.network.eval()
     bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": f"mean of the validation groups' {SCORES[args.score]}",
+                                        "max_removed_percent": args.max_removed if clean else None,
                                         "snapshots": scored}
     print(f"keeping step {best['step']} (mean F1 {best['mean_f1']:.4f})")
     print(args.output, save_bundle(bundle, args.output))
@@ -90,6 +109,14 @@ def group_score(network, samples, pipeline, score: str) -> float:
     if score == "best-f1":
         return float(best_threshold_point(labels, scores)["f1"])
     return float(point_metrics(np.concatenate(labels), np.concatenate(scores) >= pipeline.threshold)["f1"])
+
+
+def removed_percent(network, samples, pipeline) -> float:
+    """The share of a group's points (per cent, pooled) the network alone judges virtual at the
+    pipeline's threshold (0.5)."""
+    _, scores = network_point_scores(network, samples, pipeline)
+    scores = np.concatenate(scores)
+    return float(100.0 * np.mean(scores >= pipeline.threshold)) if scores.size else 0.0
 
 
 def run_best_step(bundle) -> int:

@@ -213,6 +213,33 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     assert sorted(best_scored) == sorted(scored)
     assert all(best_scored[step][g] >= scored[step][g] for step in scored for g in ("a", "b"))
 
+    # --reflector-free: each snapshot's share removed of a group without ghosts is recorded, and
+    # only those within --max-removed may be kept; where none is, nothing is written.
+    points, _ = mirror_room(3)
+    (tmp_path / "clean").mkdir()
+    np.save(tmp_path / "clean" / "room.npy", np.column_stack([points, np.zeros(len(points))]).astype(np.float32))
+    def select(limit: str):
+        out.unlink(missing_ok=True)
+        return subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
+                               "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}",
+                               "--reflector-free", f"clean={tmp_path / 'clean'}", "--max-removed", limit],
+                              cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                              capture_output=True, text=True, timeout=600)
+    result = select("100")
+    assert result.returncode == 0, result.stderr
+    kept = load_bundle(out).metadata["kept_snapshot"]
+    removed = {s["step"]: s["removed_percent"]["clean"] for s in kept["snapshots"]}
+    assert all(0.0 <= v <= 100.0 for v in removed.values()) and all(s["eligible"] for s in kept["snapshots"])
+    lowest = min(removed.values())
+    result = select(repr(lowest))
+    assert result.returncode == 0, result.stderr
+    kept = load_bundle(out).metadata["kept_snapshot"]
+    eligible = [s for s in kept["snapshots"] if s["removed_percent"]["clean"] <= lowest]
+    assert [s["step"] for s in kept["snapshots"] if s["eligible"]] == [s["step"] for s in eligible]
+    assert kept["step"] == max(eligible, key=lambda s: s["mean_f1"])["step"] and kept["max_removed_percent"] == lowest
+    result = select("-1")
+    assert result.returncode != 0 and "no snapshot removes at most -1.0 %" in result.stderr and not out.exists()
+
 
 def test_a_training_file_with_a_sensor_pose_is_read_in_the_sensor_frame(tmp_path):
     from model.training import load_labelled
