@@ -31,7 +31,8 @@ def test_the_extent_of_training_scans_is_widened_by_the_margin_and_unions_keep_b
     assert low == pytest.approx(-edge - EDGE_MARGIN_DEG) and high == pytest.approx(edge + EDGE_MARGIN_DEG)
     assert scans_extent([np.zeros((0, 3))]) is None
     # Within the snap of a pole, the band reaches it: the last rows below the zenith are full.
-    assert scans_extent([np.array([[0.01, 0, 1.0], [1.0, 0, -1.0]])], pole_snap_deg=0.7) == (-45.0 - EDGE_MARGIN_DEG, 90.0)
+    assert scans_extent([np.array([[0.01, 0, 1.0], [1.0, 0, -1.0]])], pole_snap_deg=0.7) == pytest.approx(
+        (-45.0 - EDGE_MARGIN_DEG, 90.0))
     assert union((-40.0, 60.0), (-60.0, 30.0)) == (-60.0, 60.0) and union(None, (-1.0, 1.0)) == (-1.0, 1.0)
 
 
