@@ -30,8 +30,7 @@ import torch
 from cli.inputs import DEFAULT_VALIDATION_GROUPS, validation_group
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
-from model.evaluation import point_metrics
-from model.training import SampleLoader, best_threshold_point, network_point_scores, snapshot_dir
+from model.training import SampleLoader, best_threshold_point, network_point_scores, snapshot_dir, validate
 
 
 def main() -> None:
@@ -105,10 +104,9 @@ SCORES = {"f1": "F1 at 0.5", "best-f1": "best F1 over thresholds 0.30-0.90"}
 def group_score(network, samples, pipeline, score: str) -> float:
     """One validation group's pooled F1 for the network alone: at the pipeline's threshold (0.5),
     or at the group's best threshold (`best-f1`)."""
-    labels, scores = network_point_scores(network, samples, pipeline)
     if score == "best-f1":
-        return float(best_threshold_point(labels, scores)["f1"])
-    return float(point_metrics(np.concatenate(labels), np.concatenate(scores) >= pipeline.threshold)["f1"])
+        return float(best_threshold_point(*network_point_scores(network, samples, pipeline))["f1"])
+    return float(validate(network, samples, pipeline)["f1"])
 
 
 def removed_percent(network, samples, pipeline) -> float:
