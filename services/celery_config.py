@@ -22,9 +22,11 @@ def control_queue(queue: str) -> str:
 
     They must not wait behind a backlog of jobs: on one queue, a finished job's webhook was sent
     only after every job queued before it had run (hours, in a bulk cleanup), and so were the
-    sweeps. Workers consume both queues, and Celery's Redis transport takes them in turn (the
-    queue that just gave a task goes last), so a control task runs after at most the job a
-    worker is busy with.
+    sweeps. Workers consume both queues and always look at the control queue first
+    (`queue_order_strategy="priority"` in make_celery), so a control task runs after at most the
+    job a worker is busy with. Taking the queues in turn (kombu's default) was not enough: the
+    beat's periodic tasks queue up on the control queue during a long job, expired or not, and
+    each one cost the webhook behind it one more job.
     """
     return f"{queue}.control"
 
@@ -36,7 +38,8 @@ def worker_queues(queue: str) -> str:
 
 def make_celery(settings: Settings, name: str = "vpr") -> Celery:
     app = Celery(name, broker=settings.redis_url)
-    transport = {"visibility_timeout": settings.visibility_timeout}
+    # "priority": the queues in the worker's -Q order, control queue first (see control_queue).
+    transport = {"visibility_timeout": settings.visibility_timeout, "queue_order_strategy": "priority"}
     app.conf.update(
         task_acks_late=True,
         task_reject_on_worker_lost=True,

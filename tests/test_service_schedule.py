@@ -17,11 +17,13 @@ class Receiver:
 
     def __init__(self, fail_first: int = 0):
         self.requests: list[tuple[dict, bytes]] = []
+        self.received_at: list[datetime] = []
         receiver = self
 
         class Handler(BaseHTTPRequestHandler):
             def do_POST(self):  # noqa: N802
                 body = self.rfile.read(int(self.headers["Content-Length"]))
+                receiver.received_at.append(datetime.now(timezone.utc))
                 receiver.requests.append((dict(self.headers), body))
                 self.send_response(500 if len(receiver.requests) <= fail_first else 200)
                 self.end_headers()
@@ -71,20 +73,21 @@ def test_webhook_is_signed_and_retried_after_a_failure(acme, service, room_scan,
 
 def test_a_finished_jobs_webhook_does_not_wait_behind_queued_jobs(acme, room_scan):
     # One worker, five jobs queued at once: the first one's webhook goes to the control queue,
-    # which the worker takes in turn with the job queue, so it is sent before the other four
-    # jobs have run (on the job queue it would come after all of them).
+    # which the worker always looks at first, so it is sent before any of the other four jobs
+    # starts (on the job queue it would come after all of them; with the two queues taken in
+    # turn, after one more job for each periodic task queued ahead of it on the control queue).
     receiver = Receiver()
     try:
         scan = acme.upload(room_scan)
         first = acme.submit(scan["id"], webhook_url=receiver.url)
         behind = [acme.submit(scan["id"]) for _ in range(4)]
         wait_until(lambda: receiver.requests)
-        delivered_at = datetime.now(timezone.utc)
         assert json.loads(receiver.requests[0][1])["id"] == first["id"]
         done = [acme.wait(job["id"]) for job in behind]
         assert all(job["state"] == "succeeded" for job in done)
-        finished_later = [job for job in done if datetime.fromisoformat(job["finished_at"]) > delivered_at]
-        assert len(finished_later) >= 2, [job["finished_at"] for job in done]
+        started = [datetime.fromisoformat(job["started_at"]) for job in done]
+        assert all(start > receiver.received_at[0] for start in started), \
+            (receiver.received_at[0].isoformat(), [job["started_at"] for job in done])
     finally:
         receiver.close()
 
