@@ -78,12 +78,16 @@ def main() -> None:
           + "---|" * (len(groups) + 1 + len(clean)))
     for step, weights in candidates.items():
         bundle.network.load_state_dict(weights)
-        f1 = {name: group_score(bundle.network, samples, pipeline, args.score) for name, samples in groups.items()}
+        # The reflector-free groups first: a snapshot that cannot be kept is not scored (the
+        # validation groups cost several times more than the bare rooms).
         removed = {name: removed_percent(bundle.network, samples, pipeline) for name, samples in clean.items()}
-        scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values()))),
-                       "removed_percent": removed, "eligible": all(v <= args.max_removed for v in removed.values())})
-        print(f"| {step} | " + " | ".join(f"{v:.3f}" for v in f1.values()) + f" | {scored[-1]['mean_f1']:.3f} |"
-              + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
+        eligible = all(v <= args.max_removed for v in removed.values())
+        f1 = {name: group_score(bundle.network, samples, pipeline, args.score)
+              for name, samples in groups.items()} if eligible else {}
+        scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values()))) if f1 else None,
+                       "removed_percent": removed, "eligible": eligible})
+        shown = [f"{v:.3f}" for v in f1.values()] + [f"{scored[-1]['mean_f1']:.3f}"] if f1 else ["not scored"] * (len(groups) + 1)
+        print(f"| {step} | " + " | ".join(shown) + " |" + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
     eligible = [s for s in scored if s["eligible"]]
     if not eligible:
         raise SystemExit(f"no snapshot removes at most {args.max_removed} % of every reflector-free group "

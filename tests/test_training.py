@@ -236,6 +236,7 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     kept = load_bundle(out).metadata["kept_snapshot"]
     eligible = [s for s in kept["snapshots"] if s["removed_percent"]["clean"] <= lowest]
     assert [s["step"] for s in kept["snapshots"] if s["eligible"]] == [s["step"] for s in eligible]
+    assert all((s["mean_f1"] is None) == (not s["eligible"]) for s in kept["snapshots"])  # only eligible ones scored
     assert kept["step"] == max(eligible, key=lambda s: s["mean_f1"])["step"] and kept["max_removed_percent"] == lowest
     result = select("-1")
     assert result.returncode != 0 and "no snapshot removes at most -1.0 %" in result.stderr and not out.exists()
