@@ -118,8 +118,9 @@ REFINE8="$DATA/refine $DATA/refine2 $DATA/refine3 $DATA/rr_refine $DATA/refine_w
 heads_anew v13 "$RUNS/net_v13_kept.pt" "$REFINE8" "$VAL8" "$STACK8"
 # Stage 9: rooms. Bare rooms, corridors and halls (`bare_room`) and the same with free-standing
 # reflectors (`bare_room_reflectors`), at a wide and at the -40..+60 field of view, beside stage 8's
-# scans; the network with the best mean over six validation groups (stage 8's five + rooms_val,
-# the run's own best step among the candidates), then head, vote, rule and intensity vote anew: vpr-cpu-v14.
+# scans; among the snapshots that keep two bare-room sets clean, the network with the best mean
+# over six validation groups (stage 8's five + rooms_val, the run's own best step among the
+# candidates), then head, vote, rule and intensity vote anew: vpr-cpu-v14.
 rooms=bare_room,bare_room_reflectors
 $VPR synth -o "$DATA/rooms_train" --kinds $rooms --count 32 --seed 400 --wide-elevation
 $VPR synth -o "$DATA/rooms_train_narrow" --kinds $rooms --count 16 --seed 450
@@ -133,8 +134,15 @@ STACK9="$STACK8 $DATA/rooms_stack $DATA/rooms_stack_narrow"
 [ -f "$RUNS/net_v14.pt" ] || $VPR finetune --model "$RUNS/cpu_v13.pt" --train "$DATA/train_wide" "$DATA/rr_train_wide" \
     "$DATA"/base_train_wide/* "$DATA/train_replay" "$DATA/rr_train_replay" "$DATA/rooms_train" "$DATA/rooms_train_narrow" \
     --val $VAL9 --refine "$DATA/val" --refine-steps 200 --refine-hidden 64 -o "$RUNS/net_v14.pt" --steps 1200 --lr 2e-4 \
-    --name vpr-cpu-v14 --snapshot-every 300
+    --name vpr-cpu-v14 --snapshot-every 100
+# Only a snapshot whose network alone removes at most 0.05 % of two bare-room sets no stage uses
+# may be kept (docs/RESULTS.md, "The constrained choice measured": one run's snapshots differ by
+# three orders of magnitude there, and F1 cannot see it). v14's step 400 was chosen without this
+# limit among steps 300-1200 every 300; rerun with it, the choice keeps step 400 again.
+$VPR synth -o "$DATA/bare_val" --kinds bare_room --count 6 --seed 530 --wide-elevation
+$VPR synth -o "$DATA/bare_val_narrow" --kinds bare_room --count 6 --seed 540
 [ -f "$RUNS/net_v14_kept.pt" ] || PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py "$RUNS/net_v14.pt" --with-run-best \
     -o "$RUNS/net_v14_kept.pt" --group "val=$DATA/val" --group "rr_val=$DATA/rr_val" --group "base_val=$DATA/base_val/*" \
-    --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide" --group "rooms_val=$DATA/rooms_val"
+    --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide" --group "rooms_val=$DATA/rooms_val" \
+    --reflector-free "bare_val=$DATA/bare_val" --reflector-free "bare_val_narrow=$DATA/bare_val_narrow" --max-removed 0.05
 heads_anew v14 "$RUNS/net_v14_kept.pt" "$REFINE8 $DATA/rooms_refine $DATA/rooms_refine_narrow" "$VAL9" "$STACK9"
