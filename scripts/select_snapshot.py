@@ -30,6 +30,7 @@ import torch
 from cli.inputs import DEFAULT_VALIDATION_GROUPS, validation_group
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
+from model.evaluation import point_metrics
 from model.training import SampleLoader, best_threshold_point, network_point_scores, snapshot_dir, validate
 
 
@@ -86,7 +87,7 @@ def main() -> None:
               for name, samples in groups.items()} if eligible else {}
         scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values()))) if f1 else None,
                        "removed_percent": removed, "eligible": eligible})
-        shown = [f"{v:.3f}" for v in f1.values()] + [f"{scored[-1]['mean_f1']:.3f}"] if f1 else ["not scored"] * (len(groups) + 1)
+        shown = [f"{v:.3f}" for v in [*f1.values(), scored[-1]["mean_f1"]]] if eligible else ["not scored"] * (len(groups) + 1)
         print(f"| {step} | " + " | ".join(shown) + " |" + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
     eligible = [s for s in scored if s["eligible"]]
     if not eligible:
@@ -114,11 +115,12 @@ def group_score(network, samples, pipeline, score: str) -> float:
 
 
 def removed_percent(network, samples, pipeline) -> float:
-    """The share of a group's points (per cent, pooled) the network alone judges virtual at the
-    pipeline's threshold (0.5)."""
-    _, scores = network_point_scores(network, samples, pipeline)
-    scores = np.concatenate(scores)
-    return float(100.0 * np.mean(scores >= pipeline.threshold)) if scores.size else 0.0
+    """The share of a group's real points (per cent, pooled; all of them in a reflector-free
+    group) the network alone judges virtual at the pipeline's threshold (0.5): `vpr evaluate`'s
+    "real removed"."""
+    labels, scores = network_point_scores(network, samples, pipeline)
+    predicted = np.concatenate(scores) >= pipeline.threshold
+    return 100.0 * point_metrics(np.concatenate(labels), predicted)["real_removed_share"]
 
 
 def run_best_step(bundle) -> int:

@@ -174,10 +174,16 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
         np.save(tmp_path / group / "room.npy", np.column_stack([points, labels]).astype(np.float32))
     out = tmp_path / "kept.pt"
     root = Path(__file__).resolve().parents[1]
-    result = subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
-                             "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}"],
-                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
-                            capture_output=True, text=True, timeout=600)
+
+    def select(*options: str):
+        """scripts/select_snapshot.py on the run with groups a and b, and these options."""
+        out.unlink(missing_ok=True)
+        return subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
+                               "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}", *options],
+                              cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                              capture_output=True, text=True, timeout=600)
+
+    result = select()
     assert result.returncode == 0, result.stderr
     kept = load_bundle(out).metadata["kept_snapshot"]
     assert [s["step"] for s in kept["snapshots"]] == [2, 4, 6]
@@ -191,21 +197,14 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     # history (here step 3, which no snapshot holds; its weights are step 6's, so are its scores).
     history = [{"step": 3, "f1": 0.7}, {"step": 6, "f1": 0.6}]
     save_bundle(ModelBundle("run", PIPELINE, network.eval(), metadata={"history": history}), tmp_path / "run.pt")
-    result = subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
-                             "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}", "--with-run-best"],
-                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
-                            capture_output=True, text=True, timeout=600)
+    result = select("--with-run-best")
     assert result.returncode == 0, result.stderr
     scored = {s["step"]: s["groups"] for s in load_bundle(out).metadata["kept_snapshot"]["snapshots"]}
     assert sorted(scored) == [2, 3, 4, 6] and scored[3] == scored[6]
 
     # --score best-f1: each group at its best threshold in 0.30-0.90, which 0.5 is one of, so no
     # group scores below its F1 at 0.5; the rule is recorded.
-    result = subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
-                             "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}", "--with-run-best",
-                             "--score", "best-f1"],
-                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
-                            capture_output=True, text=True, timeout=600)
+    result = select("--with-run-best", "--score", "best-f1")
     assert result.returncode == 0, result.stderr
     kept = load_bundle(out).metadata["kept_snapshot"]
     assert kept["rule"] == "mean of the validation groups' best F1 over thresholds 0.30-0.90"
@@ -218,27 +217,23 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     points, _ = mirror_room(3)
     (tmp_path / "clean").mkdir()
     np.save(tmp_path / "clean" / "room.npy", np.column_stack([points, np.zeros(len(points))]).astype(np.float32))
-    def select(limit: str):
-        out.unlink(missing_ok=True)
-        return subprocess.run([sys.executable, "scripts/select_snapshot.py", str(tmp_path / "run.pt"), "-o", str(out),
-                               "--group", f"a={tmp_path / 'a'}", "--group", f"b={tmp_path / 'b'}",
-                               "--reflector-free", f"clean={tmp_path / 'clean'}", "--max-removed", limit],
-                              cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
-                              capture_output=True, text=True, timeout=600)
-    result = select("100")
+    def select_clean(limit: str):
+        return select("--reflector-free", f"clean={tmp_path / 'clean'}", "--max-removed", limit)
+
+    result = select_clean("100")
     assert result.returncode == 0, result.stderr
     kept = load_bundle(out).metadata["kept_snapshot"]
     removed = {s["step"]: s["removed_percent"]["clean"] for s in kept["snapshots"]}
     assert all(0.0 <= v <= 100.0 for v in removed.values()) and all(s["eligible"] for s in kept["snapshots"])
     lowest = min(removed.values())
-    result = select(repr(lowest))
+    result = select_clean(repr(lowest))
     assert result.returncode == 0, result.stderr
     kept = load_bundle(out).metadata["kept_snapshot"]
     eligible = [s for s in kept["snapshots"] if s["removed_percent"]["clean"] <= lowest]
     assert [s["step"] for s in kept["snapshots"] if s["eligible"]] == [s["step"] for s in eligible]
     assert all((s["mean_f1"] is None) == (not s["eligible"]) for s in kept["snapshots"])  # only eligible ones scored
     assert kept["step"] == max(eligible, key=lambda s: s["mean_f1"])["step"] and kept["max_removed_percent"] == lowest
-    result = select("-1")
+    result = select_clean("-1")
     assert result.returncode != 0 and "no snapshot removes at most -1.0 %" in result.stderr and not out.exists()
 
 
