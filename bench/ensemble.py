@@ -1,0 +1,167 @@
+"""Several finished models judging each point together: their per-point scores combined (the
+mean, the median, the lowest), the threshold chosen on validation groups, every set scored at it
+(docs/RESULTS.md, "Several models together").
+
+    .venv/bin/python -m bench.ensemble runs/cpu_v11.pt runs/cpu_v13.pt model/weights/default.pt \
+        --select val=data/val --select rr_val=data/rr_val ... --set test=data/test ... \
+        --cache runs/ensemble --json docs/results/ensemble.json
+
+Each model scores every scan once as `vpr evaluate` does (its own rule, the scan's intensity where
+it has an intensity vote, the elevations it judges); the scores are cached per model and scan, so
+every combination of the models is scored from the cache. A combination's threshold is the one
+with the best mean F1 over the --select groups (each group pooled, the groups weighed alike);
+each single model is also scored at its own calibrated threshold, as it ships. For a set without
+ghosts (bare rooms) the figure that counts is the share of its points removed, and how many of
+its scans lose more than the target's 0.2 %.
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from cli.evaluate_command import scan_files, station_scores
+from cli.inputs import scan_names
+from model.evaluation import point_metrics
+
+THRESHOLDS = np.round(np.arange(0.2, 0.801, 0.025), 3)
+# The reflector-free target (issue: "reflector-free scans lose <= 0.2 % of their points").
+FREE_LIMIT_PERCENT = 0.2
+
+
+def cached_scores(model: Path, set_name: str, directory: Path, cache: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Labels and this model's scores of every scan of a set, computed once and kept in `cache`."""
+    from model.checkpoint import load_bundle
+    from model.clean import file_intensity
+    from model.scan_io import read_scan
+    from model.scan_io.origin import sidecar_origin
+
+    files = scan_files([directory])
+    where = cache / model.stem / set_name
+    bundle = None
+    labels, scores = [], []
+    for path, name in zip(files, scan_names(files)):
+        label_file, score_file = where / f"{name}.labels.npy", where / f"{name}.scores.npy"
+        if not score_file.exists():
+            if bundle is None:
+                bundle = load_bundle(model).eval()
+            scan = read_scan(path)
+            scan_labels, by_method, _ = station_scores(scan, ["model"], bundle, sidecar_origin(path),
+                                                       file_intensity(scan, bundle))
+            where.mkdir(parents=True, exist_ok=True)
+            np.save(label_file, scan_labels.astype(np.uint8))
+            np.save(score_file, by_method["model"].astype(np.float32))
+        labels.append(np.load(label_file).astype(bool))
+        scores.append(np.load(score_file))
+    return labels, scores
+
+
+def own_threshold(model: Path) -> float:
+    from model.checkpoint import load_bundle
+
+    return float(load_bundle(model).pipeline.threshold)
+
+
+def set_figures(labels: list[np.ndarray], scores: list[np.ndarray], threshold: float) -> dict:
+    """Pooled metrics of one set at `threshold`, and per scan the share of real points removed
+    (what the reflector-free target counts)."""
+    pooled = point_metrics(np.concatenate(labels), np.concatenate(scores) >= threshold)
+    shares = [100.0 * float(((s >= threshold) & ~l).sum()) / max(1, int((~l).sum())) for l, s in zip(labels, scores)]
+    return {**pooled, "scans": len(labels), "worst_scan_removed_percent": max(shares),
+            "scans_over_limit": sum(share > FREE_LIMIT_PERCENT for share in shares)}
+
+
+# How the members' scores of one point become one: the mean; the median; the lowest (a point is
+# removed only where every member would remove it at that threshold).
+COMBINE = {"mean": lambda stacked: stacked.mean(axis=0), "median": lambda stacked: np.median(stacked, axis=0),
+           "min": lambda stacked: stacked.min(axis=0)}
+
+
+def combined(members: tuple[int, ...], per_model: list[list[np.ndarray]], how: str = "mean") -> list[np.ndarray]:
+    """The members' scores combined by COMBINE[how], scan by scan."""
+    return [COMBINE[how](np.stack([per_model[m][i] for m in members]))
+            for i in range(len(per_model[members[0]]))]
+
+
+def choose_threshold(select: dict[str, tuple[list, list[list[np.ndarray]]]], members: tuple[int, ...],
+                     how: str = "mean") -> tuple[float, float]:
+    """The threshold with the best mean of the groups' pooled F1, and that mean."""
+    best = (None, -1.0)
+    group_scores = {name: (np.concatenate(labels), np.concatenate(combined(members, per_model, how)))
+                    for name, (labels, per_model) in select.items()}
+    for threshold in THRESHOLDS:
+        mean_f1 = float(np.mean([point_metrics(l, s >= threshold)["f1"] for l, s in group_scores.values()]))
+        if mean_f1 > best[1]:
+            best = (float(threshold), mean_f1)
+    return best
+
+
+def _cell(name: str, figures: dict) -> str:
+    if figures["virtual"] == 0:   # reflector-free: what it loses
+        return (f"{name} removed {figures['real_removed_share'] * 100:.3f} % "
+                f"({figures['scans_over_limit']} of {figures['scans']} scans over {FREE_LIMIT_PERCENT} %)")
+    return f"{name} {figures['f1']:.3f} (P {figures['precision']:.3f})"
+
+
+def parse_spec(spec: str) -> tuple[str, Path]:
+    name, _, directory = spec.partition("=")
+    if not directory:
+        raise SystemExit(f"expected NAME=DIR, got {spec!r}")
+    return name, Path(directory)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("models", type=Path, nargs="+")
+    parser.add_argument("--select", action="append", required=True, help="NAME=DIR: a validation group for the threshold")
+    parser.add_argument("--set", action="append", required=True, help="NAME=DIR: a held-out set to score")
+    parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
+    parser.add_argument("--combine", default="mean,min", help=f"comma-separated, of {', '.join(COMBINE)}")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    from model.clean import set_cpu_threads
+
+    set_cpu_threads()
+    selects = [parse_spec(s) for s in args.select]
+    sets = [parse_spec(s) for s in args.set]
+
+    def load(name: str, directory: Path) -> tuple[list, list[list[np.ndarray]]]:
+        per_model = []
+        for model in args.models:
+            labels, scores = cached_scores(model, name, directory, args.cache)
+            per_model.append(scores)
+        return labels, per_model
+
+    select = {name: load(name, directory) for name, directory in selects}
+    held_out = {name: load(name, directory) for name, directory in sets}
+    names = [m.stem for m in args.models]
+    results = []
+    combines = [c.strip() for c in args.combine.split(",") if c.strip()]
+    unknown = [c for c in combines if c not in COMBINE]
+    if unknown:
+        raise SystemExit(f"unknown --combine {', '.join(unknown)}; choose from {', '.join(COMBINE)}")
+    runs = [((m,), "mean") for m in range(len(args.models))] + [
+        (members, how) for size in range(2, len(args.models) + 1)
+        for members in itertools.combinations(range(len(args.models)), size) for how in combines
+        if not (how == "median" and size == 2)]   # the median of two is their mean
+    for members, how in runs:
+        thresholds = [("validation", *choose_threshold(select, members, how))]
+        if len(members) == 1:
+            thresholds.append(("own", own_threshold(args.models[members[0]]), None))
+        for source, threshold, select_mean in thresholds:
+            row = {"members": [names[m] for m in members], "combine": how, "threshold_from": source,
+                   "threshold": threshold, "validation_mean_f1": select_mean,
+                   "sets": {name: set_figures(labels, combined(members, per_model, how), threshold)
+                            for name, (labels, per_model) in held_out.items()}}
+            results.append(row)
+            print(f"{'+'.join(row['members'])} ({how}) @ {threshold} ({source}): "
+                  + ", ".join(_cell(n, f) for n, f in row["sets"].items()), flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
