@@ -278,3 +278,33 @@ def test_a_changed_origin_file_is_a_new_map_cache_entry(tmp_path):
         (tmp_path / "site.npy.origin").write_text(text)
         keys.append(entry_key(path, PIPELINE, LEVELS, "sample"))
     assert len(set(keys)) == 3   # a map projected from another place is never read back stale
+
+
+def test_set_map_size_writes_the_same_weights_at_another_erp_size_and_refuses_one_the_network_cannot_take(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from model.checkpoint import DEFAULT_MODEL, load_bundle
+
+    root = Path(__file__).resolve().parents[1]
+
+    def set_size(height: int, width: int):
+        return subprocess.run([sys.executable, "scripts/set_map_size.py", str(DEFAULT_MODEL), "-o", str(tmp_path / "copy.pt"),
+                               "--height", str(height), "--width", str(width), "--name", "copy"],
+                              cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                              capture_output=True, text=True, timeout=300)
+
+    result = set_size(256, 512)
+    assert result.returncode == 0, result.stderr
+    original, copy = load_bundle(DEFAULT_MODEL), load_bundle(tmp_path / "copy.pt")
+    assert (copy.pipeline.height, copy.pipeline.width, copy.name) == (256, 512, "copy")
+    assert copy.pipeline.model_dump(exclude={"height", "width"}) == original.pipeline.model_dump(exclude={"height", "width"})
+    assert all(torch.equal(a, b) for a, b in zip(original.network.state_dict().values(), copy.network.state_dict().values()))
+    assert copy.metadata["map_size_from"]["sha256"] == original.sha256
+
+    (tmp_path / "copy.pt").unlink()
+    refused = set_size(250, 512)
+    assert refused.returncode != 0
+    assert "250 x 512 must be divisible" in refused.stderr
+    assert not (tmp_path / "copy.pt").exists()
