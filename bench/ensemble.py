@@ -24,22 +24,22 @@ from pathlib import Path
 import numpy as np
 
 from cli.evaluate_command import scan_files, station_scores
-from cli.inputs import scan_names
-from model.evaluation import point_metrics
+from cli.inputs import scan_names, validation_group
+from model.evaluation import point_metrics, pr_curve
 
 THRESHOLDS = np.round(np.arange(0.2, 0.801, 0.025), 3)
 # The reflector-free target (issue: "reflector-free scans lose <= 0.2 % of their points").
 FREE_LIMIT_PERCENT = 0.2
 
 
-def cached_scores(model: Path, set_name: str, directory: Path, cache: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def cached_scores(model: Path, set_name: str, paths: list[Path], cache: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Labels and this model's scores of every scan of a set, computed once and kept in `cache`."""
     from model.checkpoint import load_bundle
     from model.clean import file_intensity
     from model.scan_io import read_scan
     from model.scan_io.origin import sidecar_origin
 
-    files = scan_files([directory])
+    files = scan_files(paths)
     where = cache / model.stem / set_name
     bundle = None
     labels, scores = [], []
@@ -69,7 +69,7 @@ def set_figures(labels: list[np.ndarray], scores: list[np.ndarray], threshold: f
     """Pooled metrics of one set at `threshold`, and per scan the share of real points removed
     (what the reflector-free target counts)."""
     pooled = point_metrics(np.concatenate(labels), np.concatenate(scores) >= threshold)
-    shares = [100.0 * float(((s >= threshold) & ~l).sum()) / max(1, int((~l).sum())) for l, s in zip(labels, scores)]
+    shares = [100.0 * point_metrics(l, s >= threshold)["real_removed_share"] for l, s in zip(labels, scores)]
     return {**pooled, "scans": len(labels), "worst_scan_removed_percent": max(shares),
             "scans_over_limit": sum(share > FREE_LIMIT_PERCENT for share in shares)}
 
@@ -88,15 +88,12 @@ def combined(members: tuple[int, ...], per_model: list[list[np.ndarray]], how: s
 
 def choose_threshold(select: dict[str, tuple[list, list[list[np.ndarray]]]], members: tuple[int, ...],
                      how: str = "mean") -> tuple[float, float]:
-    """The threshold with the best mean of the groups' pooled F1, and that mean."""
-    best = (None, -1.0)
-    group_scores = {name: (np.concatenate(labels), np.concatenate(combined(members, per_model, how)))
-                    for name, (labels, per_model) in select.items()}
-    for threshold in THRESHOLDS:
-        mean_f1 = float(np.mean([point_metrics(l, s >= threshold)["f1"] for l, s in group_scores.values()]))
-        if mean_f1 > best[1]:
-            best = (float(threshold), mean_f1)
-    return best
+    """The threshold with the best mean of the groups' pooled F1 (the first of equals), and that mean."""
+    curves = [pr_curve(np.concatenate(labels), np.concatenate(combined(members, per_model, how)), THRESHOLDS)
+              for labels, per_model in select.values()]
+    mean_f1 = np.mean([[point["f1"] for point in curve] for curve in curves], axis=0)
+    best = int(np.argmax(mean_f1))
+    return float(THRESHOLDS[best]), float(mean_f1[best])
 
 
 def _cell(name: str, figures: dict) -> str:
@@ -106,18 +103,12 @@ def _cell(name: str, figures: dict) -> str:
     return f"{name} {figures['f1']:.3f} (P {figures['precision']:.3f})"
 
 
-def parse_spec(spec: str) -> tuple[str, Path]:
-    name, _, directory = spec.partition("=")
-    if not directory:
-        raise SystemExit(f"expected NAME=DIR, got {spec!r}")
-    return name, Path(directory)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", type=Path, nargs="+")
-    parser.add_argument("--select", action="append", required=True, help="NAME=DIR: a validation group for the threshold")
-    parser.add_argument("--set", action="append", required=True, help="NAME=DIR: a held-out set to score")
+    parser.add_argument("--select", action="append", required=True,
+                        help="NAME=DIR or NAME=DIR/*: a validation group for the threshold")
+    parser.add_argument("--set", action="append", required=True, help="NAME=DIR or NAME=DIR/*: a held-out set to score")
     parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
     parser.add_argument("--combine", default="mean,min", help=f"comma-separated, of {', '.join(COMBINE)}")
     parser.add_argument("--json", type=Path)
@@ -125,18 +116,19 @@ def main() -> None:
     from model.clean import set_cpu_threads
 
     set_cpu_threads()
-    selects = [parse_spec(s) for s in args.select]
-    sets = [parse_spec(s) for s in args.set]
 
-    def load(name: str, directory: Path) -> tuple[list, list[list[np.ndarray]]]:
+    def load(name: str, paths: list[Path]) -> tuple[list, list[list[np.ndarray]]]:
         per_model = []
         for model in args.models:
-            labels, scores = cached_scores(model, name, directory, args.cache)
+            labels, scores = cached_scores(model, name, paths, args.cache)
             per_model.append(scores)
         return labels, per_model
 
-    select = {name: load(name, directory) for name, directory in selects}
-    held_out = {name: load(name, directory) for name, directory in sets}
+    try:
+        select = {name: load(name, paths) for name, paths in map(validation_group, args.select)}
+        held_out = {name: load(name, paths) for name, paths in map(validation_group, args.set)}
+    except ValueError as error:
+        raise SystemExit(f"error: {error}")
     names = [m.stem for m in args.models]
     results = []
     combines = [c.strip() for c in args.combine.split(",") if c.strip()]
