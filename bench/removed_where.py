@@ -26,13 +26,15 @@ FLOOR_BAND_M = 0.5
 def removed_where(xyz: np.ndarray, labels: np.ndarray, scores: np.ndarray, threshold: float) -> dict:
     """`xyz` relative to the scanner. The real points removed at `threshold`: their share (per cent of the real points), the
     5th/50th/95th percentiles of their range and elevation (degrees), and the share of them on
-    the floor; with the scan's largest horizontal range for scale."""
+    the floor; with the scan's largest horizontal range and the scanner's height above its
+    lowest point for scale."""
     real = ~labels.astype(bool)
     removed = real & (scores >= threshold)
     horizontal = np.hypot(xyz[:, 0], xyz[:, 1])
     figures = {"points": int(len(xyz)), "real_removed": int(removed.sum()),
                "real_removed_percent": 100.0 * removed.sum() / max(int(real.sum()), 1),
-               "largest_horizontal_range_m": float(horizontal.max()) if len(xyz) else 0.0}
+               "largest_horizontal_range_m": float(horizontal.max()) if len(xyz) else 0.0,
+               "scanner_above_floor_m": float(-xyz[:, 2].min()) if len(xyz) else 0.0}
     if removed.any():
         lost = xyz[removed]
         ranges = np.linalg.norm(lost, axis=1)
@@ -71,7 +73,8 @@ def main() -> None:
         print(f"{name}: {args.model.stem} at {threshold}, {len(rows)} scans, the {min(args.top, len(rows))} losing most")
         for scan, f in rows[:args.top]:
             line = (f"  {scan}: {f['real_removed_percent']:.3f} % of {f['points']:,} points "
-                    f"(room out to {f['largest_horizontal_range_m']:.1f} m)")
+                    f"(out to {f['largest_horizontal_range_m']:.1f} m, scanner "
+                    f"{f['scanner_above_floor_m']:.1f} m above the floor)")
             if f["real_removed"]:
                 r, e = f["range_m_p5_p50_p95"], f["elevation_deg_p5_p50_p95"]
                 line += (f"; range {r[0]:.1f}/{r[1]:.1f}/{r[2]:.1f} m, elevation {e[0]:.0f}/{e[1]:.0f}/{e[2]:.0f} deg "

@@ -23,6 +23,7 @@ def test_the_removed_real_points_are_located_by_range_elevation_and_floor():
     assert 12.0 < low < median < high < 14.2
     assert figures["elevation_deg_p5_p50_p95"][1] == pytest.approx(np.degrees(np.arctan2(-2.0, 13.0)))
     assert figures["largest_horizontal_range_m"] == pytest.approx(20.0)
+    assert figures["scanner_above_floor_m"] == pytest.approx(2.0)
 
 
 def test_a_scan_that_loses_nothing_has_no_locations():
