@@ -331,7 +331,18 @@ def test_cli_writes_scans_and_rejects_unknown_kinds(tmp_path, capsys):
 
 def test_scene_kinds_are_the_documented_ones():
     assert set(SCENE_KINDS) == {"street", "office", "plaza", "plant_room", "symmetric", "no_reflector",
-                                "random_reflectors", "bare_room", "bare_room_reflectors"}
+                                "random_reflectors", "bare_room", "bare_room_reflectors", "bare_hall_high"}
+
+
+def test_high_bare_halls_are_scanned_from_four_to_eight_metres_above_an_empty_floor():
+    # The case the 256 x 512 candidates failed (docs/RESULTS.md): a tall hall, the scanner high up.
+    for seed in range(4):
+        scan = generate_scan("bare_hall_high", seed, ScannerParams(step_deg=1.0), randomize_scanner=False)
+        assert scan.virtual_share == 0.0
+        above_floor = -scan.points[:, 2].min()
+        assert 4.0 - 0.05 <= above_floor <= 8.0 + 0.05, (seed, above_floor)
+        horizontal = np.hypot(scan.points[:, 0], scan.points[:, 1])
+        assert horizontal.max() > 10.0      # a hall: its far floor and walls are well out
 
 
 def test_random_reflectors_stand_free_in_a_stripped_layout():

@@ -32,17 +32,41 @@ def _shape(rng: np.random.Generator) -> tuple[float, float, float]:
     return rng.uniform(15.0, 45.0), rng.uniform(15.0, 45.0), rng.uniform(5.0, 12.0)
 
 
-def build_bare_room(rng: np.random.Generator, palette: dict[str, Material]) -> Scene:
-    builder = SceneBuilder("bare_room", palette)
-    width, depth, height = _shape(rng)
+def _scanner_xy(rng: np.random.Generator, width: float, depth: float) -> np.ndarray:
     margin = 0.3
     scanner_xy = np.array([rng.uniform(margin, width - margin), rng.uniform(margin, depth - margin)])
     if rng.random() < 0.3:   # the very centre, where every wall faces its twin
         scanner_xy = np.array([width / 2, depth / 2])
+    return scanner_xy
+
+
+def build_bare_room(rng: np.random.Generator, palette: dict[str, Material]) -> Scene:
+    width, depth, height = _shape(rng)
+    scanner_xy = _scanner_xy(rng, width, depth)
     if rng.random() < 0.25:
         scanner_z = rng.uniform(0.5, 2.0 / 3.0) * height
     else:
         scanner_z = min(rng.uniform(1.0, 2.0), 0.8 * height)
+    return _box_scene("bare_room", rng, palette, (width, depth, height), scanner_xy, scanner_z)
+
+
+def build_bare_hall_high(rng: np.random.Generator, palette: dict[str, Material]) -> Scene:
+    """`bare_hall_high`: a bare hall (15-45 m a side, 6-12 m high) scanned from 4-8 m above its
+    floor (a lift, a gallery), capped at 0.8 of the height. `bare_room` gives such a scanner in
+    about one scan of sixteen, and the 256 x 512 candidates took the far floor seen from up there
+    for ghosts (docs/RESULTS.md, "The finer map at half the rate")."""
+    width, depth, height = rng.uniform(15.0, 45.0), rng.uniform(15.0, 45.0), rng.uniform(6.0, 12.0)
+    scanner_xy = _scanner_xy(rng, width, depth)
+    scanner_z = min(rng.uniform(4.0, 8.0), 0.8 * height)
+    return _box_scene("bare_hall_high", rng, palette, (width, depth, height), scanner_xy, scanner_z)
+
+
+def _box_scene(kind: str, rng: np.random.Generator, palette: dict[str, Material],
+               size: tuple[float, float, float], scanner_xy: np.ndarray, scanner_z: float) -> Scene:
+    """The box's floor, ceiling and walls (one of four with a door-sized opening), one box of three
+    with a few columns, in the frame of a scanner at (scanner_xy, scanner_z) above the floor."""
+    width, depth, height = size
+    builder = SceneBuilder(kind, palette)
     room = Placer(builder, 0.0, [-scanner_xy[0], -scanner_xy[1], -scanner_z])
 
     room.add(horizontal_rectangle(0.0, width, 0.0, depth, 0.0), str(rng.choice(["concrete", "paint"])))
