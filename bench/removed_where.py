@@ -18,31 +18,30 @@ import numpy as np
 from bench.ensemble import cached_scores, own_threshold
 from cli.evaluate_command import scan_files
 from cli.inputs import scan_names, validation_group
+from model.evaluation import point_metrics
 
 # A point this close above the scan's lowest point counts as floor.
 FLOOR_BAND_M = 0.5
 
 
 def removed_where(xyz: np.ndarray, labels: np.ndarray, scores: np.ndarray, threshold: float) -> dict:
-    """`xyz` relative to the scanner. The real points removed at `threshold`: their share (per cent of the real points), the
-    5th/50th/95th percentiles of their range and elevation (degrees), and the share of them on
-    the floor; with the scan's largest horizontal range and the scanner's height above its
-    lowest point for scale."""
-    real = ~labels.astype(bool)
-    removed = real & (scores >= threshold)
-    horizontal = np.hypot(xyz[:, 0], xyz[:, 1])
+    """`xyz` relative to the scanner. The real points removed at `threshold`: their share (per
+    cent of the real points, as point_metrics counts it), the 5th/50th/95th percentiles of their
+    range and elevation (degrees), and the share of them on the floor; with the scan's largest
+    horizontal range and the scanner's height above its lowest point for scale."""
+    removed = ~labels.astype(bool) & (scores >= threshold)
+    metrics = point_metrics(labels.astype(bool), scores >= threshold)
+    above_floor = float(-xyz[:, 2].min()) if len(xyz) else 0.0
     figures = {"points": int(len(xyz)), "real_removed": int(removed.sum()),
-               "real_removed_percent": 100.0 * removed.sum() / max(int(real.sum()), 1),
-               "largest_horizontal_range_m": float(horizontal.max()) if len(xyz) else 0.0,
-               "scanner_above_floor_m": float(-xyz[:, 2].min()) if len(xyz) else 0.0}
+               "real_removed_percent": 100.0 * metrics["real_removed_share"],
+               "largest_horizontal_range_m": float(np.hypot(xyz[:, 0], xyz[:, 1]).max()) if len(xyz) else 0.0,
+               "scanner_above_floor_m": above_floor}
     if removed.any():
         lost = xyz[removed]
-        ranges = np.linalg.norm(lost, axis=1)
         elevation = np.degrees(np.arctan2(lost[:, 2], np.hypot(lost[:, 0], lost[:, 1])))
-        floor = xyz[:, 2].min() + FLOOR_BAND_M
-        figures.update({"range_m_p5_p50_p95": np.percentile(ranges, [5, 50, 95]).tolist(),
+        figures.update({"range_m_p5_p50_p95": np.percentile(np.linalg.norm(lost, axis=1), [5, 50, 95]).tolist(),
                         "elevation_deg_p5_p50_p95": np.percentile(elevation, [5, 50, 95]).tolist(),
-                        "on_floor_share": float(np.mean(lost[:, 2] <= floor))})
+                        "on_floor_share": float(np.mean(lost[:, 2] <= -above_floor + FLOOR_BAND_M))})
     return figures
 
 
