@@ -58,6 +58,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="the refinement head's activation (relu: about half the head's MLP time)")
     parser.add_argument("--lr-schedule", default="cosine", choices=["cosine", "constant"],
                         help="cosine: decay the learning rate to 5 %% of its start over the steps (default)")
+    parser.add_argument("--stop-after", type=int, metavar="STEP",
+                        help="end the run after this step, the rate still decaying over --steps (the first "
+                             "part of a longer run; run again without it to go on)")
     parser.add_argument("--checkpoint", type=Path, help="resumable training state (default: OUTPUT.ckpt)")
     parser.add_argument("--snapshot-every", type=int, default=0, metavar="STEPS",
                         help="also keep the network's weights every STEPS steps, in CHECKPOINT.snapshots/, "
@@ -130,6 +133,18 @@ def _fit(args, pipeline, network, config, name: str) -> int:
     return 0
 
 
+def _train_config(args: argparse.Namespace, **extra):
+    """The TrainConfig of `vpr train` and `vpr finetune`'s shared options (and `extra`)."""
+    from model.training import TrainConfig
+
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ScanInputError(f"--stop-after must be a step of 1 or more, not {args.stop_after}")
+    return TrainConfig(steps=args.steps, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
+                       refine_activation=args.refine_activation, vote_steps=args.vote_steps,
+                       lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every,
+                       stop_after=args.stop_after, **extra)
+
+
 def run_train(args: argparse.Namespace) -> int:
     import torch
 
@@ -137,7 +152,6 @@ def run_train(args: argparse.Namespace) -> int:
     from model.clean import set_cpu_threads
     from model.config import PipelineConfig
     from model.network import NetworkConfig, VirtualPointNet
-    from model.training import TrainConfig
 
     set_cpu_threads()
     torch.manual_seed(0)
@@ -145,10 +159,7 @@ def run_train(args: argparse.Namespace) -> int:
     if args.init:
         network.load_state_dict(load_bundle(args.init).network.state_dict())
     pipeline = PipelineConfig(height=args.height, width=args.width, normals=args.normals, layer_scheme=args.layers)
-    config = TrainConfig(steps=args.steps, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
-                         refine_activation=args.refine_activation, vote_steps=args.vote_steps,
-                         lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every)
-    return _fit(args, pipeline, network, config, args.name)
+    return _fit(args, pipeline, network, _train_config(args), args.name)
 
 
 def run_finetune(args: argparse.Namespace) -> int:
@@ -156,15 +167,12 @@ def run_finetune(args: argparse.Namespace) -> int:
 
     from model.checkpoint import load_bundle
     from model.clean import set_cpu_threads
-    from model.training import TrainConfig
 
     set_cpu_threads()
     torch.manual_seed(0)
     base = load_bundle(args.model)
     base.network.train()
-    config = TrainConfig(steps=args.steps, lr=args.lr, refine_steps=args.refine_steps, refine_hidden=args.refine_hidden,
-                         refine_activation=args.refine_activation, vote_steps=args.vote_steps,
-                         lr_schedule=args.lr_schedule, snapshot_every=args.snapshot_every)
+    config = _train_config(args, lr=args.lr)
     if base.vote is not None and not args.vote and not args.quiet:
         # The vote learned how the old head's scores relate to labels; the head is trained anew.
         print(f"note: {base.name}'s neighbourhood vote is not kept (it was trained on the old head's scores); "

@@ -57,6 +57,9 @@ class TrainConfig(BaseModel):
     # to be chosen among afterwards on a validation figure the run itself does not compute
     # (scripts/select_snapshot.py: the mean over validation groups).
     snapshot_every: int = 0
+    # End the run after this step (None: after `steps`) while the rate still follows the schedule
+    # over `steps`: the first half of a longer run, as one command (docs/RESULTS.md, vpr-cpu-v19).
+    stop_after: int | None = Field(None, ge=1)
     seed: int = 0
     refine_steps: int = 1500
     refine_points_per_scan: int = 60000
@@ -66,6 +69,11 @@ class TrainConfig(BaseModel):
     refine_activation: Literal["gelu", "relu"] = "gelu"
     refine_mirror: int = MIRROR_VERSION   # the version of the mirror columns the head reads
     vote_steps: int = 4000                # the neighbourhood vote's (model/vote.py), when it is trained
+
+    @property
+    def last_step(self) -> int:
+        """The step the run ends after: `stop_after`, else `steps`."""
+        return min(self.steps, self.stop_after or self.steps)
 
 
 @dataclass
@@ -304,12 +312,13 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
         best = state.get("best", best)
         rng = np.random.default_rng([config.seed, start_step])
         log(f"resumed from step {start_step}")
+    last = config.last_step
     if progress is not None:
-        progress.start("network", config.steps, start_step)
+        progress.start("network", last, start_step)
         progress.restore_best(best["f1"], best["step"])
     network.train()
     running, started = [], time.perf_counter()
-    for step in range(start_step, config.steps):
+    for step in range(start_step, last):
         for group in optimizer.param_groups:   # set from the step, so a resumed run continues the curve
             group["lr"] = learning_rate(config, step)
         sample = train[int(rng.integers(len(train)))]
@@ -322,7 +331,7 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
         done = step + 1
         if progress is not None:
             progress.update(done, float(np.mean(running)))
-        if done % config.validate_every == 0 or done == config.steps:
+        if done % config.validate_every == 0 or done == last:
             metrics = validate(network, val, pipeline) if val else {}
             entry = {"step": done, "loss": float(np.mean(running)),
                      "seconds": earlier_seconds + time.perf_counter() - started,
@@ -339,7 +348,7 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
             tmp = snapshots / f".step_{done:06d}.tmp"
             torch.save(network.state_dict(), tmp)
             tmp.replace(snapshots / f"step_{done:06d}.pt")
-        if done % config.checkpoint_every == 0 or done == config.steps:
+        if done % config.checkpoint_every == 0 or done == last:
             tmp = checkpoint.with_suffix(".tmp")
             torch.save({"network": network.state_dict(), "optimizer": optimizer.state_dict(),
                         "step": done, "history": history, "best": best,
@@ -612,7 +621,7 @@ def fit(train_paths: list[Path], val_paths: list[Path], refine_paths: list[Path]
     head = train_refinement(network, refine_paths, pipeline, config, log, loader, progress, record)
     bundle = ModelBundle(name, pipeline.model_copy(update={"unprojection": "refined"}), network, head).eval()
     bundle.metadata = {"train_scans": [p.stem for p in train_paths], "val_scans": [p.stem for p in val_paths],
-                       "refine_scans": [p.stem for p in refine_paths], "steps": config.steps,
+                       "refine_scans": [p.stem for p in refine_paths], "steps": config.last_step,
                        "history": history, "train_config": config.model_dump()}
     if vote_paths:
         from model.vote_training import train_vote   # it builds on this module

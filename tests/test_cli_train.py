@@ -97,3 +97,11 @@ def test_a_second_run_reads_its_maps_from_the_cache(tmp_path):
     losses = [[(entry["step"], entry["loss"], entry["f1"]) for entry in load_bundle(tmp_path / name).metadata["history"]]
               for name in ("one.pt", "two.pt")]
     assert losses[0] == losses[1]
+
+
+def test_a_stop_before_the_first_step_is_refused(tmp_path):
+    write_rooms(tmp_path)
+    result = run_vpr("train", "--train", tmp_path / "room_a.npy", "-o", tmp_path / "m.pt", "--steps", "4",
+                     "--stop-after", "0", cache_home=tmp_path / "xdg")
+    assert result.returncode == 2 and "--stop-after must be a step of 1 or more" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "m.pt").exists()

@@ -104,6 +104,27 @@ def test_a_resumed_run_continues_the_schedule_where_it_stopped(tmp_path):
     assert learning_rate(config, 5) == pytest.approx(config.lr * config.lr_final_ratio)
 
 
+def test_a_run_stopped_early_keeps_the_longer_schedule_and_goes_on_when_run_again(tmp_path):
+    torch.manual_seed(0)
+    val = [small_sample()]
+    sample = network_sample(val[0])
+    config = TrainConfig(steps=8, lr=1e-3, validate_every=2, checkpoint_every=2, snapshot_every=2)
+    checkpoint = tmp_path / "state.ckpt"
+    history = train_network(VirtualPointNet(NetworkConfig.preset("cpu")), [sample], val, PIPELINE,
+                            config.model_copy(update={"stop_after": 4}), checkpoint, log=lambda m: None)
+    state = torch.load(checkpoint, weights_only=True)
+    # Four steps done, at the rates of an 8-step cosine (not a 4-step one, which ends at the final rate).
+    assert state["step"] == 4 and [entry["step"] for entry in history] == [2, 4]
+    assert state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(learning_rate(config, 3))
+    assert learning_rate(config, 3) > 2 * config.lr * config.lr_final_ratio
+    assert sorted(p.name for p in (tmp_path / "state.snapshots").glob("step_*.pt")) == ["step_000002.pt", "step_000004.pt"]
+    # Run again without the stop: it goes on from step 4 to the end of the schedule.
+    history = train_network(VirtualPointNet(NetworkConfig.preset("cpu")), [sample], val, PIPELINE, config,
+                            checkpoint, log=lambda m: None)
+    assert torch.load(checkpoint, weights_only=True)["step"] == 8 and [e["step"] for e in history] == [2, 4, 6, 8]
+    assert config.model_copy(update={"stop_after": 20}).last_step == 8
+
+
 def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_balance(tmp_path):
     from model.refinement import GEOMETRY_FEATURES, MIRROR_FEATURES
     from model.training import refinement_data
