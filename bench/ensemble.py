@@ -96,7 +96,8 @@ def choose_threshold(select: dict[str, tuple[list, list[list[np.ndarray]]]], mem
     return float(THRESHOLDS[best]), float(mean_f1[best])
 
 
-def _cell(name: str, figures: dict) -> str:
+def figures_cell(name: str, figures: dict) -> str:
+    """One set's figures in a line: F1 and precision, or for a reflector-free set what it loses."""
     if figures["virtual"] == 0:   # reflector-free: what it loses
         return (f"{name} removed {figures['real_removed_share'] * 100:.3f} % "
                 f"({figures['scans_over_limit']} of {figures['scans']} scans over {FREE_LIMIT_PERCENT} %)")
@@ -150,7 +151,7 @@ def main() -> None:
                             for name, (labels, per_model) in held_out.items()}}
             results.append(row)
             print(f"{'+'.join(row['members'])} ({how}) @ {threshold} ({source}): "
-                  + ", ".join(_cell(n, f) for n, f in row["sets"].items()), flush=True)
+                  + ", ".join(figures_cell(n, f) for n, f in row["sets"].items()), flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
 
