@@ -123,6 +123,12 @@ def test_a_run_stopped_early_keeps_the_longer_schedule_and_goes_on_when_run_agai
                             checkpoint, log=lambda m: None)
     assert torch.load(checkpoint, weights_only=True)["step"] == 8 and [e["step"] for e in history] == [2, 4, 6, 8]
     assert config.model_copy(update={"stop_after": 20}).last_step == 8
+    # A stop the checkpoint has passed trains nothing and says so.
+    messages = []
+    train_network(VirtualPointNet(NetworkConfig.preset("cpu")), [sample], val, PIPELINE,
+                  config.model_copy(update={"stop_after": 4}), checkpoint, log=messages.append)
+    assert torch.load(checkpoint, weights_only=True)["step"] == 8
+    assert any("past --stop-after 4: nothing to train" in message for message in messages)
 
 
 def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_balance(tmp_path):
