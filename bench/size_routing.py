@@ -25,9 +25,11 @@ def routed_decisions(labels: list[np.ndarray], small_scores: list[np.ndarray], l
                      small_threshold: float, large_threshold: float, min_points: int) -> list[np.ndarray]:
     """Per scan, 1.0 where the point is removed: by the first model's scores and threshold when
     the scan has fewer than `min_points` points, else by the second's."""
-    return [((large if len(scan) >= min_points else small)
-             >= (large_threshold if len(scan) >= min_points else small_threshold)).astype(np.float32)
-            for scan, small, large in zip(labels, small_scores, large_scores)]
+    decided = []
+    for scan, small, large in zip(labels, small_scores, large_scores):
+        scores, threshold = (large, large_threshold) if len(scan) >= min_points else (small, small_threshold)
+        decided.append((scores >= threshold).astype(np.float32))
+    return decided
 
 
 def main() -> None:

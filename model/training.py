@@ -313,7 +313,7 @@ def train_network(network: VirtualPointNet, train: Sequence[NetworkSample], val:
         rng = np.random.default_rng([config.seed, start_step])
         log(f"resumed from step {start_step}")
     last = config.last_step
-    if start_step >= last and config.stop_after is not None:
+    if config.stop_after is not None and start_step >= config.stop_after:
         log(f"the checkpoint is at step {start_step}, past --stop-after {config.stop_after}: nothing to train")
     if progress is not None:
         progress.start("network", last, start_step)
