@@ -331,7 +331,8 @@ def test_cli_writes_scans_and_rejects_unknown_kinds(tmp_path, capsys):
 
 def test_scene_kinds_are_the_documented_ones():
     assert set(SCENE_KINDS) == {"street", "office", "plaza", "plant_room", "symmetric", "no_reflector",
-                                "random_reflectors", "bare_room", "bare_room_reflectors", "bare_hall_high"}
+                                "random_reflectors", "bare_room", "bare_room_reflectors", "bare_hall_high",
+                                "bare_hall_high_reflectors"}
 
 
 def test_high_bare_halls_are_scanned_from_four_to_eight_metres_above_an_empty_floor():
@@ -361,19 +362,20 @@ def test_random_reflectors_stand_free_in_a_stripped_layout():
     assert with_ghosts >= 4
 
 
-def test_bare_rooms_with_reflectors_hold_free_standing_reflectors_that_give_ghosts():
+@pytest.mark.parametrize("kind", ["bare_room_reflectors", "bare_hall_high_reflectors"])
+def test_bare_rooms_with_reflectors_hold_free_standing_reflectors_that_give_ghosts(kind):
     # The room's own surfaces reflect nothing (they come first); what reflects are the 1-4
     # inserted rectangles (two triangles each), added after them, and they give ghosts.
     from model.synth import build_scene
 
     with_ghosts = 0
     for seed in range(6):
-        scene = build_scene("bare_room_reflectors", seed)
-        assert scene.kind == "bare_room_reflectors"
+        scene = build_scene(kind, seed)
+        assert scene.kind == kind
         reflector = np.array([scene.materials[i].is_reflector for i in scene.material_index])
         assert 2 <= reflector.sum() <= 8, (seed, int(reflector.sum()))
         assert np.argmax(reflector) >= 12   # the first reflector comes after floor, ceiling and 4 walls
-        scan = generate_scan("bare_room_reflectors", seed, ScannerParams(step_deg=1.0), randomize_scanner=False)
+        scan = generate_scan(kind, seed, ScannerParams(step_deg=1.0), randomize_scanner=False)
         assert scan.virtual_share <= 0.45
         with_ghosts += scan.virtual_share >= 0.01
     assert with_ghosts >= 4

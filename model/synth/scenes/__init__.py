@@ -8,7 +8,7 @@ import numpy as np
 from model.synth.materials import Material
 from model.synth.scene import Scene
 from model.synth.scenes.bare_room import build_bare_hall_high, build_bare_room
-from model.synth.scenes.bare_room_reflectors import build_bare_room_reflectors
+from model.synth.scenes.bare_room_reflectors import build_bare_hall_high_reflectors, build_bare_room_reflectors
 from model.synth.scenes.no_reflector import build_no_reflector
 from model.synth.scenes.office import build_office
 from model.synth.scenes.plant_room import build_plant_room
@@ -30,6 +30,7 @@ SCENE_BUILDERS: dict[str, SceneFunction] = {
     "bare_room": build_bare_room,
     "bare_room_reflectors": build_bare_room_reflectors,   # appended: earlier kinds keep their seeds
     "bare_hall_high": build_bare_hall_high,
+    "bare_hall_high_reflectors": build_bare_hall_high_reflectors,
 }
 
 __all__ = ["SCENE_BUILDERS", "SceneFunction"]
