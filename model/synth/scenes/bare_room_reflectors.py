@@ -8,7 +8,7 @@ panes in a real plant room's geometry (docs/RESULTS.md, "Rooms"). The same rooms
 panes, mirrors and water sheets in them keep both lessons in one scene: the walls facing each
 other are real, the copy of a wall behind a pane is not. The high halls get their counterpart
 for the same reason: with reflector-free high halls alone among its scans, a stage-9 network
-learnt the halls' far floors and lost recall on rooms with reflectors (docs/RESULTS.md,
+learnt the halls' far floors and scored lower on rooms with reflectors (docs/RESULTS.md,
 "Stage 9 again, with the high halls").
 """
 from __future__ import annotations
