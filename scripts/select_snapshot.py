@@ -15,7 +15,8 @@ mirror image (PipelineConfig.flip_average) and keeps that setting in the output.
 `--reflector-free NAME=DIR` (scans without ghosts, e.g. bare rooms) drops every snapshot whose
 network alone, at 0.5, removes more than `--max-removed` per cent of the group's points: F1 cannot
 weigh scans without ghosts, and one run's snapshots 100 steps apart removed 0.002 % and 9.5 % of
-the same bare rooms (docs/RESULTS.md, "A threshold-free snapshot choice"). The output is
+the same bare rooms (docs/RESULTS.md, "A threshold-free snapshot choice"); where none is within
+the limit, `--if-none least-removed` keeps the one whose worst group loses the least. The output is
 the run's model file with the kept network; its head still needs training on it
 (scripts/retrain_head.py).
 """
@@ -52,6 +53,9 @@ def main() -> None:
                         help="NAME=DIR or NAME=DIR/*: scans without ghosts, a limit on what a snapshot may remove")
     parser.add_argument("--max-removed", type=float, default=0.2,
                         help="per cent of a --reflector-free group's points a snapshot may remove (default 0.2)")
+    parser.add_argument("--if-none", choices=("fail", "least-removed"), default="fail",
+                        help="where no snapshot is within --max-removed: write nothing (fail), or keep the "
+                             "snapshot whose worst reflector-free group loses the least (least-removed)")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model)
@@ -90,13 +94,26 @@ def main() -> None:
         shown = [f"{v:.3f}" for v in [*f1.values(), scored[-1]["mean_f1"]]] if eligible else ["not scored"] * (len(groups) + 1)
         print(f"| {step} | " + " | ".join(shown) + " |" + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
     eligible = [s for s in scored if s["eligible"]]
+    rule = f"mean of the validation groups' {SCORES[args.score]}"
+    if not eligible and args.if_none == "least-removed" and clean:
+        # The runs with reflector-free limits swing 10-100x between neighbouring snapshots, so
+        # one within every limit may not exist; the fallback is fixed before looking, not chosen
+        # after (docs/RESULTS.md, vpr-cpu-v21 and v22).
+        least = min(scored, key=lambda s: max(s["removed_percent"].values()))
+        bundle.network.load_state_dict(candidates[least["step"]])
+        least["groups"] = {name: group_score(bundle.network, samples, pipeline, args.score)
+                           for name, samples in groups.items()}
+        least["mean_f1"] = float(np.mean(list(least["groups"].values())))
+        print(f"no snapshot within {args.max_removed} % of every reflector-free group; step {least['step']} "
+              f"loses the least at worst ({max(least['removed_percent'].values()):.3f} %)")
+        eligible, rule = [least], "the least removed of the worst reflector-free group (none within the limit)"
     if not eligible:
         raise SystemExit(f"no snapshot removes at most {args.max_removed} % of every reflector-free group "
                          f"({', '.join(clean)}); nothing written")
     best = max(eligible, key=lambda s: s["mean_f1"])
     bundle.network.load_state_dict(candidates[best["step"]])
     bundle.network.eval()
-    bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": f"mean of the validation groups' {SCORES[args.score]}",
+    bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": rule,
                                         "max_removed_percent": args.max_removed if clean else None,
                                         "snapshots": scored}
     print(f"keeping step {best['step']} (mean F1 {best['mean_f1']:.4f})")

@@ -262,6 +262,14 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     assert kept["step"] == max(eligible, key=lambda s: s["mean_f1"])["step"] and kept["max_removed_percent"] == lowest
     result = select_clean("-1")
     assert result.returncode != 0 and "no snapshot removes at most -1.0 %" in result.stderr and not out.exists()
+    # --if-none least-removed: with none within the limit, the snapshot losing the least is kept,
+    # scored on the groups, and the rule says so.
+    result = select("--reflector-free", f"clean={tmp_path / 'clean'}", "--max-removed", "-1", "--if-none", "least-removed")
+    assert result.returncode == 0, result.stderr
+    kept = load_bundle(out).metadata["kept_snapshot"]
+    least = min(kept["snapshots"], key=lambda s: s["removed_percent"]["clean"])
+    assert kept["step"] == least["step"] and least["mean_f1"] is not None and "none within the limit" in kept["rule"]
+    assert sum(s["mean_f1"] is not None for s in kept["snapshots"]) == 1
 
 
 def test_a_training_file_with_a_sensor_pose_is_read_in_the_sensor_frame(tmp_path):
