@@ -78,6 +78,12 @@ def main() -> None:
               for name, paths in (validation_group(spec) for spec in (args.group or DEFAULT_VALIDATION_GROUPS))}
     clean = {name: [loader.load(path) for path in paths]
              for name, paths in (validation_group(spec) for spec in args.reflector_free)}
+    def score_groups(entry: dict) -> None:
+        """The loaded network's F1 on every validation group, and their mean, into `entry`."""
+        entry["groups"] = {name: group_score(bundle.network, samples, pipeline, args.score)
+                           for name, samples in groups.items()}
+        entry["mean_f1"] = float(np.mean(list(entry["groups"].values())))
+
     scored = []
     print("| step | " + " | ".join([*groups, "mean", *(f"{name} removed" for name in clean)]) + " |\n|---|"
           + "---|" * (len(groups) + 1 + len(clean)))
@@ -87,23 +93,23 @@ def main() -> None:
         # validation groups cost several times more than the bare rooms).
         removed = {name: removed_percent(bundle.network, samples, pipeline) for name, samples in clean.items()}
         eligible = all(v <= args.max_removed for v in removed.values())
-        f1 = {name: group_score(bundle.network, samples, pipeline, args.score)
-              for name, samples in groups.items()} if eligible else {}
-        scored.append({"step": step, "groups": f1, "mean_f1": float(np.mean(list(f1.values()))) if f1 else None,
-                       "removed_percent": removed, "eligible": eligible})
-        shown = [f"{v:.3f}" for v in [*f1.values(), scored[-1]["mean_f1"]]] if eligible else ["not scored"] * (len(groups) + 1)
+        entry = {"step": step, "groups": {}, "mean_f1": None, "removed_percent": removed, "eligible": eligible}
+        if eligible:
+            score_groups(entry)
+        scored.append(entry)
+        shown = ([f"{v:.3f}" for v in [*entry["groups"].values(), entry["mean_f1"]]] if eligible
+                 else ["not scored"] * (len(groups) + 1))
         print(f"| {step} | " + " | ".join(shown) + " |" + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
     eligible = [s for s in scored if s["eligible"]]
     rule = f"mean of the validation groups' {SCORES[args.score]}"
-    if not eligible and args.if_none == "least-removed" and clean:
+    if not eligible and args.if_none == "least-removed":
+        # (Without reflector-free groups every snapshot is eligible, so this needs no guard.)
         # The runs with reflector-free limits swing 10-100x between neighbouring snapshots, so
         # one within every limit may not exist; the fallback is fixed before looking, not chosen
         # after (docs/RESULTS.md, vpr-cpu-v21 and v22).
         least = min(scored, key=lambda s: max(s["removed_percent"].values()))
         bundle.network.load_state_dict(candidates[least["step"]])
-        least["groups"] = {name: group_score(bundle.network, samples, pipeline, args.score)
-                           for name, samples in groups.items()}
-        least["mean_f1"] = float(np.mean(list(least["groups"].values())))
+        score_groups(least)
         print(f"no snapshot within {args.max_removed} % of every reflector-free group; step {least['step']} "
               f"loses the least at worst ({max(least['removed_percent'].values()):.3f} %)")
         eligible, rule = [least], "the least removed of the worst reflector-free group (none within the limit)"
