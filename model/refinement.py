@@ -37,6 +37,10 @@ GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
 MIRROR_COLUMNS = {1: 4, 2: 5, 3: 11}
 MIRROR_VERSION = 2            # what heads are trained with now
 MIRROR_FEATURES = MIRROR_COLUMNS[MIRROR_VERSION]
+# The columns of point_features that are the network's cell probabilities, by position among the
+# GEOMETRY_FEATURES (own-layer mean, the Eq. 5 cell, the layers below and above, the pixel's most
+# likely layer, then each neighbour's probability); the network's cell features follow all others.
+PROBABILITY_COLUMNS = (5, 7, 9, 11, 13) + tuple(14 + 3 * k + 1 for k in range(len(NEIGHBOUR_OFFSETS)))
 # What a head that reads the intensity gets (model.vote.IntensityTables.head_columns): the point's
 # rank, its pixel's nearest return's and mean rank, and its mirror image's four columns.
 HEAD_INTENSITY_FEATURES = 7
@@ -312,6 +316,14 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
         feats[len(columns):] = flat_cells[token, pix].T
     feats = feats.T
     return feats
+
+
+def network_columns(in_features: int, mirror: int, intensity: bool) -> np.ndarray:
+    """The positions, among a head's `in_features` input columns, of what the network gives (its
+    cell probabilities and its cell features), for a head reading mirror columns of version
+    `mirror` (0: none) and, with `intensity`, the intensity columns; the rest is geometry."""
+    first_cell = GEOMETRY_FEATURES + (MIRROR_COLUMNS[mirror] if mirror else 0) + (HEAD_INTENSITY_FEATURES if intensity else 0)
+    return np.array(list(PROBABILITY_COLUMNS) + list(range(first_cell, in_features)), dtype=np.int64)
 
 
 # GELU: every head through vpr-cpu-v5. ReLU scored the same on validation (docs/RESULTS.md); its

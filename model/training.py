@@ -34,7 +34,7 @@ from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import PreparedMap, batch_csr, prepare
 from model.progress import Progress
 from model.ray_paths import PathKeys
-from model.refinement import MIRROR_VERSION, MirrorGeometry, RefinementHead, point_features
+from model.refinement import MIRROR_VERSION, MirrorGeometry, RefinementHead, network_columns, point_features
 from model.vote import IntensityTables
 from model.unprojection import (
     UNPROJECTION_RULES, cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled)
@@ -68,6 +68,12 @@ class TrainConfig(BaseModel):
     refine_hidden: int = 48
     refine_activation: Literal["gelu", "relu"] = "gelu"
     refine_mirror: int = MIRROR_VERSION   # the version of the mirror columns the head reads
+    # The share of the head's training rows whose network columns (model.refinement.network_columns)
+    # are swapped for another row's, drawn anew each batch (0: none, every head through vpr-cpu-v22).
+    # A network that is right on nearly every head scan teaches the head to follow it, and the head
+    # then keeps its false positives on scans unlike its training (docs/RESULTS.md, vpr-cpu-v22);
+    # with the evidence sometimes wrong the head must also read the geometry.
+    refine_evidence_dropout: float = Field(0.0, ge=0.0, le=1.0)
     vote_steps: int = 4000                # the neighbourhood vote's (model/vote.py), when it is trained
 
     @property
@@ -468,16 +474,35 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
     head = RefinementHead(feats.shape[1], hidden=config.refine_hidden, mirror=config.refine_mirror,
                           activation=config.refine_activation, intensity=intensity)
     return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
-                    record=record, head=head)
+                    record=record, head=head, evidence_dropout=config.refine_evidence_dropout,
+                    evidence_columns=network_columns(feats.shape[1], config.refine_mirror, intensity))
+
+
+def swap_evidence(batch_feats: torch.Tensor, feats: torch.Tensor, columns: np.ndarray, share: float,
+                  rng: np.random.Generator) -> torch.Tensor:
+    """`batch_feats` (a copy of rows of `feats`) with `share` of its rows, drawn by `rng`, given the
+    `columns` of other rows of `feats` drawn uniformly: the network's evidence of another point,
+    real-looking values that say nothing of this one. Swapped rather than zeroed: a zero
+    probability is evidence too ("real"), and the cell features have no neutral value."""
+    rows = torch.from_numpy(np.flatnonzero(rng.random(batch_feats.shape[0]) < share))
+    donors = torch.from_numpy(rng.integers(0, feats.shape[0], rows.numel()))
+    cols = torch.from_numpy(columns)
+    batch_feats[rows[:, None], cols] = feats[donors[:, None], cols]
+    return batch_feats
 
 
 def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int, rng: np.random.Generator,
              lr: float = REFINE_LR, log: Callable[[str], None] = print, progress: Progress | None = None,
              record: Callable[[dict], None] | None = None, activation: str = "gelu",
              mirror: int = MIRROR_VERSION, head: torch.nn.Module | None = None,
-             stage: str = "refine") -> torch.nn.Module:
+             stage: str = "refine", evidence_dropout: float = 0.0,
+             evidence_columns: np.ndarray | None = None) -> torch.nn.Module:
     """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`:
-    a new RefinementHead, or the untrained `head` given (the vote's, model/vote_training.py)."""
+    a new RefinementHead, or the untrained `head` given (the vote's, model/vote_training.py). With
+    `evidence_dropout`, that share of each batch's rows gets the `evidence_columns` of other rows
+    (TrainConfig.refine_evidence_dropout)."""
+    if evidence_dropout > 0 and evidence_columns is None:
+        raise ValueError("evidence_dropout needs the evidence_columns to swap")
     if progress is not None:
         progress.start(stage, steps)
     if head is None:
@@ -489,7 +514,10 @@ def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int,
     mean_weight = target[:, 1].mean()
     for step in range(steps):
         idx = torch.from_numpy(rng.integers(0, feats.shape[0], batch))
-        logits = head(feats[idx])
+        batch_feats = feats[idx]
+        if evidence_dropout > 0:
+            batch_feats = swap_evidence(batch_feats, feats, evidence_columns, evidence_dropout, rng)
+        logits = head(batch_feats)
         loss = torch.nn.functional.binary_cross_entropy_with_logits(
             logits, target[idx, 0], weight=target[idx, 1] / mean_weight)
         optimizer.zero_grad(set_to_none=True)

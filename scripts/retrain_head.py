@@ -33,6 +33,9 @@ def main() -> None:
     parser.add_argument("--activation", default="gelu", choices=["gelu", "relu"])
     parser.add_argument("--mirror-version", type=int, default=MIRROR_VERSION, choices=sorted(MIRROR_COLUMNS),
                         help="the version of the mirror columns the head reads (model/refinement.py)")
+    parser.add_argument("--evidence-dropout", type=float, default=0.0, metavar="SHARE",
+                        help="the share of training rows whose network columns are swapped for another row's "
+                             "(TrainConfig.refine_evidence_dropout; 0: none)")
     parser.add_argument("--intensity", action="store_true",
                         help="train the model's refinement head for scans with intensity instead, keep the rest "
                              "(then retrain its intensity vote on this head: scripts/train_vote.py --intensity)")
@@ -43,7 +46,8 @@ def main() -> None:
     origin = {"name": base.name, "sha256": base.sha256}
     config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps,
                             "refine_hidden": args.hidden, "refine_activation": args.activation,
-                            "refine_mirror": args.mirror_version})
+                            "refine_mirror": args.mirror_version,
+                            "refine_evidence_dropout": args.evidence_dropout})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
@@ -64,7 +68,8 @@ def main() -> None:
         "refine_scans": [p.stem for p in refine],
         "head": {"network_of": origin,
                  "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden, "activation": args.activation,
-                 "points_per_scan": config.refine_points_per_scan, "seconds": time.perf_counter() - started},
+                 "points_per_scan": config.refine_points_per_scan,
+                 "evidence_dropout": args.evidence_dropout, "seconds": time.perf_counter() - started},
     })
     print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")
     print(args.output, save_bundle(bundle, args.output))

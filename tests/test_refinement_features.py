@@ -104,3 +104,49 @@ def test_a_mirror_in_a_wall_gives_its_first_return_ghosts_an_image_in_the_walls_
     # The wall and the box in front of it are no holes: no image.
     wall_or_box = (sorted_labels == 0) & (points[layer_map.order, 0] <= 8.0) & (points[layer_map.order, 2] > -1.5)
     assert (has[wall_or_box] == 0).mean() > 0.9
+
+
+@pytest.mark.parametrize("mirror_version, intensity", [(0, False), (2, False), (2, True)])
+def test_network_columns_are_exactly_the_columns_the_network_gives(mirror_version, intensity):
+    """The head's evidence dropout swaps these columns: all that changes with the network's
+    probabilities and cell features, and nothing the geometry alone gives."""
+    from model.intensity import sorted_rank
+    from model.refinement import network_columns
+    from model.vote import IntensityTables
+    points, _ = room_with_a_window_view()
+    prepared = prepare(points, PIPELINE, [0])
+    layer_map = prepared.layer_map
+    layers = sorted_point_layers(layer_map, np.arange(0, len(layer_map.order), 7))
+    rng = np.random.default_rng(1)
+    mirror = MirrorGeometry.of(prepared, mirror_version) if mirror_version else None
+    brightness = None
+    if intensity:
+        rank = sorted_rank(prepared, rng.random(len(points)).astype(np.float32))
+        brightness = IntensityTables.of(prepared, rank)
+    cell_shape = (1, *layer_map.ranges.shape[1:], 6)
+
+    def features(seed):
+        draw = np.random.default_rng(seed)
+        prob = draw.random(layer_map.ranges.shape).astype(np.float32)
+        cells = draw.standard_normal(cell_shape).astype(np.float32)
+        return point_features(layer_map, layers, prob, cells, mirror=mirror, brightness=brightness)
+
+    first, second = features(2), features(3)
+    changed = np.flatnonzero((first != second).any(axis=0))
+    np.testing.assert_array_equal(changed, np.sort(network_columns(first.shape[1], mirror_version, intensity)))
+
+
+def test_swap_evidence_gives_the_share_of_rows_other_rows_network_columns_and_keeps_the_rest():
+    import torch
+    from model.training import swap_evidence
+    feats = torch.arange(20000 * 5, dtype=torch.float32).reshape(20000, 5)
+    columns = np.array([1, 3])
+    batch = feats[torch.arange(4000)].clone()
+    swapped = swap_evidence(batch.clone(), feats, columns, 0.25, np.random.default_rng(0))
+    moved = (swapped[:, columns] != batch[:, columns]).any(dim=1)
+    assert 0.22 < moved.float().mean().item() < 0.28
+    np.testing.assert_array_equal(swapped[:, [0, 2, 4]].numpy(), batch[:, [0, 2, 4]].numpy())
+    # A swapped row's two network columns come from one other row, together.
+    donor_rows = (swapped[moved][:, 1] - 1) / 5
+    np.testing.assert_array_equal(((swapped[moved][:, 3] - 3) / 5).numpy(), donor_rows.numpy())
+    assert torch.equal(swap_evidence(batch.clone(), feats, columns, 0.0, np.random.default_rng(0)), batch)
