@@ -370,3 +370,33 @@ def test_a_head_trained_with_evidence_dropout_reads_the_geometry_where_the_netwo
     assert with_dropout > 0.8 and with_dropout > without + 0.1
     with pytest.raises(ValueError, match="evidence_columns"):
         fit_head(feats, target, hidden=8, steps=1, rng=rng, evidence_dropout=0.5)
+
+
+def test_select_default_rule_with_an_output_writes_the_candidate_there_and_leaves_the_default_alone(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from model.checkpoint import DEFAULT_MODEL, ModelBundle, load_bundle, save_bundle
+    from model.file_hash import file_sha256
+    from model.training import train_refinement
+
+    points, labels = mirror_room()
+    scan = tmp_path / "room.npy"
+    np.save(scan, np.column_stack([points, labels]).astype(np.float32))
+    torch.manual_seed(0)
+    network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
+    head = train_refinement(network, [scan], PIPELINE, TrainConfig(refine_steps=5, refine_hidden=8), log=lambda line: None)
+    save_bundle(ModelBundle("candidate", PIPELINE, network, head), tmp_path / "candidate.pt")
+    default_before = file_sha256(DEFAULT_MODEL)
+    out = tmp_path / "with_rule.pt"
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "scripts/select_default_rule.py", str(tmp_path / "candidate.pt"),
+                          "-o", str(out), "--val", str(scan)], cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    chosen = load_bundle(out)
+    assert chosen.metadata["selection"]["rule"] == chosen.pipeline.unprojection
+    assert chosen.metadata["selection"]["threshold"] == chosen.pipeline.threshold
+    assert set(chosen.metadata["selection"]["validation_best"]) == set(chosen.available_rules())
+    assert file_sha256(DEFAULT_MODEL) == default_before
