@@ -152,19 +152,26 @@ def test_refinement_data_samples_both_classes_and_weights_them_to_the_scans_bala
     assert weight[drawn == 0].sum() == pytest.approx(kept_labels.size - kept_labels.sum())
 
 
-def test_a_head_on_the_wall_mirror_columns_is_saved_with_its_version_and_scores_a_scan(tmp_path):
-    from model.checkpoint import ModelBundle, load_bundle, save_bundle
-    from model.inference import predict_cells, score_points
-    from model.refinement import GEOMETRY_FEATURES, MIRROR_COLUMNS
+def network_and_head_on_a_room(tmp_path, **config):
+    """A seeded untrained network, a head trained 5 steps on it (TrainConfig `config`) on
+    mirror_room, and the room's (points, labels) and labelled file."""
     from model.training import train_refinement
-
     points, labels = mirror_room()
     path = tmp_path / "room.npy"
     np.save(path, np.column_stack([points, labels]).astype(np.float32))
     torch.manual_seed(0)
     network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
-    config = TrainConfig(refine_steps=5, refine_hidden=8, refine_mirror=3)
-    head = train_refinement(network, [path], PIPELINE, config, log=lambda line: None)
+    head = train_refinement(network, [path], PIPELINE, TrainConfig(refine_steps=5, refine_hidden=8, **config),
+                            log=lambda line: None)
+    return network, head, (points, labels), path
+
+
+def test_a_head_on_the_wall_mirror_columns_is_saved_with_its_version_and_scores_a_scan(tmp_path):
+    from model.checkpoint import ModelBundle, load_bundle, save_bundle
+    from model.inference import predict_cells, score_points
+    from model.refinement import GEOMETRY_FEATURES, MIRROR_COLUMNS
+
+    network, head, (points, labels), _ = network_and_head_on_a_room(tmp_path, refine_mirror=3)
     assert head.mirror == 3 and head.in_features == GEOMETRY_FEATURES + MIRROR_COLUMNS[3] + network.config.channels[-1]
     bundle = ModelBundle("wall-mirror-head", PIPELINE.model_copy(update={"unprojection": "refined"}), network, head)
     save_bundle(bundle, tmp_path / "model.pt")
@@ -379,14 +386,8 @@ def test_select_default_rule_with_an_output_writes_the_candidate_there_and_leave
 
     from model.checkpoint import DEFAULT_MODEL, ModelBundle, load_bundle, save_bundle
     from model.file_hash import file_sha256
-    from model.training import train_refinement
 
-    points, labels = mirror_room()
-    scan = tmp_path / "room.npy"
-    np.save(scan, np.column_stack([points, labels]).astype(np.float32))
-    torch.manual_seed(0)
-    network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
-    head = train_refinement(network, [scan], PIPELINE, TrainConfig(refine_steps=5, refine_hidden=8), log=lambda line: None)
+    network, head, _, scan = network_and_head_on_a_room(tmp_path)
     save_bundle(ModelBundle("candidate", PIPELINE, network, head), tmp_path / "candidate.pt")
     default_before = file_sha256(DEFAULT_MODEL)
     out = tmp_path / "with_rule.pt"
