@@ -9,7 +9,9 @@
 # scans neither the network nor the head saw: vpr-cpu-v10. Then, on the same scans, the intensity
 # vote for scans that carry intensity: vpr-cpu-v11. Then stage 8 on a wider field of view and its
 # heads anew: vpr-cpu-v13. Then stage 9 with bare rooms, with and without reflectors, and its heads
-# anew: vpr-cpu-v14, the default. About 8.5 h on 2 CPU cores.
+# anew: vpr-cpu-v14, the default. Then stage 10: v13's network twice as wide, trained on stage 9's
+# scans and high halls, and its heads anew: vpr-cpu-v26, model/weights/v26.pt beside the default
+# (over the 1M-points time budget). About 9.5 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -78,9 +80,10 @@ cp "$RUNS/cpu_v11.pt" model/weights/default.pt
 # the rule and threshold (installed), then the intensity vote, installed as the default.
 # heads_anew VERSION NETWORK "HEAD SCANS" "VALIDATION SCANS" "VOTE SCANS"
 heads_anew() {
-    local version=$1 network=$2 refine=$3 val=$4 stack=$5
+    local version=$1 network=$2 refine=$3 val=$4 stack=$5 head_options=${6:-}
     [ -f "$RUNS/cpu_${version}_head.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$network" \
-        -o "$RUNS/cpu_${version}_head.pt" --name "vpr-cpu-$version" --refine $refine --val $val --steps 36000 --hidden 64
+        -o "$RUNS/cpu_${version}_head.pt" --name "vpr-cpu-$version" --refine $refine --val $val --steps 36000 --hidden 64 \
+        $head_options
     [ -f "$RUNS/cpu_${version}_vote.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_${version}_head.pt" \
         -o "$RUNS/cpu_${version}_vote.pt" --name "vpr-cpu-$version" --scans $stack --val $val
     PYTHONPATH=. .venv/bin/python scripts/select_default_rule.py "$RUNS/cpu_${version}_vote.pt" --val $val   # installs it
@@ -146,3 +149,52 @@ $VPR synth -o "$DATA/bare_val_narrow" --kinds bare_room --count 6 --seed 540
     --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide" --group "rooms_val=$DATA/rooms_val" \
     --reflector-free "bare_val=$DATA/bare_val" --reflector-free "bare_val_narrow=$DATA/bare_val_narrow" --max-removed 0.05
 heads_anew v14 "$RUNS/net_v14_kept.pt" "$REFINE8 $DATA/rooms_refine $DATA/rooms_refine_narrow" "$VAL9" "$STACK9"
+# Stage 10: v13's network made twice as wide (model/widen.py: every channel copied, so it starts as
+# v13's function), trained on stage 9's scans and bare halls scanned from high up, with and without
+# free-standing reflectors; among the snapshots within 0.2 % on six reflector-free limit sets, the
+# best mean over stage 9's six groups (step 500); then heads anew, the head with evidence dropout
+# and the version-3 mirror columns, the votes with more reflector-free scans: vpr-cpu-v26, written
+# to model/weights/v26.pt; v14 stays the default (docs/RESULTS.md, "A wider network").
+halls=bare_hall_high
+halls_r=bare_hall_high_reflectors
+$VPR synth -o "$DATA/high_train" --kinds $halls --count 24 --seed 700 --wide-elevation
+$VPR synth -o "$DATA/high_train_narrow" --kinds $halls --count 12 --seed 740
+$VPR synth -o "$DATA/hr_train" --kinds $halls_r --count 24 --seed 700 --wide-elevation
+$VPR synth -o "$DATA/hr_train_narrow" --kinds $halls_r --count 12 --seed 740
+$VPR synth -o "$DATA/high_val" --kinds $halls --count 6 --seed 550 --wide-elevation
+$VPR synth -o "$DATA/high_val_narrow" --kinds $halls --count 6 --seed 560
+$VPR synth -o "$DATA/high_val2" --kinds $halls --count 6 --seed 570 --wide-elevation
+$VPR synth -o "$DATA/high_val2_narrow" --kinds $halls --count 6 --seed 580
+$VPR synth -o "$DATA/high_refine" --kinds $halls --count 4 --seed 780 --wide-elevation
+$VPR synth -o "$DATA/high_refine_narrow" --kinds $halls --count 2 --seed 790
+$VPR synth -o "$DATA/hr_refine" --kinds $halls_r --count 4 --seed 780 --wide-elevation
+$VPR synth -o "$DATA/hr_refine_narrow" --kinds $halls_r --count 2 --seed 790
+PYTHONPATH=. .venv/bin/python -m bench.partial_bases -o "$DATA/partial_bases_refine" --seeds 920-939
+for f in "$DATA"/partial_bases_refine/*.ply; do $VPR synth -o "$DATA/base_refine/$(basename "$f" .ply)" --base "$f" --count 2 --seed 8500; done
+$VPR synth -o "$DATA/high_stack" --kinds $halls --count 2 --seed 800 --wide-elevation
+$VPR synth -o "$DATA/high_stack_narrow" --kinds $halls --count 1 --seed 810
+$VPR synth -o "$DATA/hr_stack" --kinds $halls_r --count 2 --seed 800 --wide-elevation
+$VPR synth -o "$DATA/hr_stack_narrow" --kinds $halls_r --count 1 --seed 810
+$VPR synth -o "$DATA/bare_stack" --kinds bare_room --count 8 --seed 260 --wide-elevation
+$VPR synth -o "$DATA/bare_stack_narrow" --kinds bare_room --count 4 --seed 270
+$VPR synth -o "$DATA/high_stack2" --kinds $halls --count 4 --seed 820 --wide-elevation
+[ -f "$RUNS/v13_x2.pt" ] || PYTHONPATH=. .venv/bin/python scripts/widen_model.py "$RUNS/cpu_v13.pt" -o "$RUNS/v13_x2.pt" \
+    --factor 2 --noise 0.01 --name vpr-cpu-x2-v13
+[ -f "$RUNS/net_v26.pt" ] || $VPR finetune --model "$RUNS/v13_x2.pt" --train "$DATA/train_wide" "$DATA/rr_train_wide" \
+    "$DATA"/base_train_wide/* "$DATA/train_replay" "$DATA/rr_train_replay" "$DATA/rooms_train" "$DATA/rooms_train_narrow" \
+    "$DATA/high_train" "$DATA/high_train_narrow" "$DATA/hr_train" "$DATA/hr_train_narrow" \
+    --val $VAL9 --refine "$DATA/val" --refine-steps 200 --refine-hidden 64 -o "$RUNS/net_v26.pt" --steps 1200 --stop-after 600 \
+    --lr 2e-4 --name vpr-cpu-v26 --snapshot-every 100
+[ -f "$RUNS/net_v26_kept.pt" ] || PYTHONPATH=. .venv/bin/python scripts/select_snapshot.py "$RUNS/net_v26.pt" \
+    -o "$RUNS/net_v26_kept.pt" --group "val=$DATA/val" --group "rr_val=$DATA/rr_val" --group "base_val=$DATA/base_val/*" \
+    --group "val_wide=$DATA/val_wide" --group "rr_val_wide=$DATA/rr_val_wide" --group "rooms_val=$DATA/rooms_val" \
+    --reflector-free "bare_val=$DATA/bare_val" --reflector-free "bare_val_narrow=$DATA/bare_val_narrow" \
+    --reflector-free "high_val=$DATA/high_val" --reflector-free "high_val_narrow=$DATA/high_val_narrow" \
+    --reflector-free "high_val2=$DATA/high_val2" --reflector-free "high_val2_narrow=$DATA/high_val2_narrow" --max-removed 0.2
+REFINE10="$REFINE8 $DATA/rooms_refine $DATA/rooms_refine_narrow $DATA/high_refine $DATA/high_refine_narrow $DATA/hr_refine \
+$DATA/hr_refine_narrow $DATA/base_refine/*"
+STACK10="$STACK9 $DATA/high_stack $DATA/high_stack_narrow $DATA/hr_stack $DATA/hr_stack_narrow $DATA/bare_stack \
+$DATA/bare_stack_narrow $DATA/high_stack2"
+heads_anew v26 "$RUNS/net_v26_kept.pt" "$REFINE10" "$VAL9" "$STACK10" "--evidence-dropout 0.5 --mirror-version 3"
+cp "$RUNS/cpu_v26.pt" model/weights/v26.pt
+cp "$RUNS/cpu_v14.pt" model/weights/default.pt   # heads_anew installed v26 on the way
