@@ -82,13 +82,13 @@ class _Widener:
         target.copy_(value)
 
     def linear(self, wide: nn.Linear, old: nn.Linear, out_index: torch.Tensor | None,
-               in_index: torch.Tensor | None, in_copies: int | None = None,
-               out_scale: torch.Tensor | None = None) -> None:
+               in_index: torch.Tensor | None, out_scale: torch.Tensor | None = None) -> None:
+        """`out_index`/`in_index`: the old row/column of each new one (None: not widened)."""
         weight = old.weight
         if out_index is not None:
             weight = weight[out_index]
         if in_index is not None:
-            weight = weight[:, in_index] / (in_copies or self.factor)
+            weight = weight[:, in_index] / self.factor
         if out_scale is not None:
             weight = weight * out_scale[:, None]
         self._set(wide.weight, weight)
@@ -146,12 +146,11 @@ class _Widener:
 
     def resample(self, wide: Resample, old: Resample) -> None:
         conv, wide_conv = old.conv, wide.conv
+        out_index, in_index = _tile(conv.out_channels, self.factor), _tile(conv.in_channels, self.factor)
         if old.down:   # Conv2d weight (out, in, kh, kw)
-            out_index = _tile(conv.out_channels, self.factor)
-            weight = conv.weight[out_index][:, _tile(conv.in_channels, self.factor)] / self.factor
+            weight = conv.weight[out_index][:, in_index] / self.factor
         else:          # ConvTranspose2d weight (in, out, kh, kw)
-            out_index = _tile(conv.out_channels, self.factor)
-            weight = conv.weight[_tile(conv.in_channels, self.factor)][:, out_index] / self.factor
+            weight = conv.weight[in_index][:, out_index] / self.factor
         self._set(wide_conv.weight, weight)
         wide_conv.bias.copy_(conv.bias[out_index])
 

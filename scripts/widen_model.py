@@ -30,7 +30,8 @@ def main() -> None:
 
     base = load_bundle(args.model)
     network = widen_network(base.network, factor=args.factor, noise=args.noise, seed=args.seed)
-    metadata = {key: value for key, value in base.metadata.items() if key in ("train_config", "elevation_band")}
+    # The training settings go on (retrain_head.py reads them); the heads' records do not apply.
+    metadata = {key: value for key, value in base.metadata.items() if key == "train_config"}
     metadata["widened_from"] = {"model": base.name, "sha256": base.sha256, "factor": args.factor,
                                 "noise": args.noise, "seed": args.seed}
     # Without heads the file can only unproject by a cell rule: the network alone, as training validates it.

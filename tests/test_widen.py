@@ -83,3 +83,29 @@ def test_a_factor_below_two_or_channels_that_do_not_split_into_heads_are_refused
         widened_config(NetworkConfig.preset("cpu"), 1)
     with pytest.raises(ValueError, match="do not split into 2 attention heads"):
         widened_config(NetworkConfig(channels=(3, 6, 3), gpsa_heads=2), 2)
+
+
+def test_widen_model_writes_a_file_with_the_wide_network_and_no_heads(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from model.checkpoint import DEFAULT_MODEL, load_bundle
+
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run([sys.executable, "scripts/widen_model.py", str(DEFAULT_MODEL), "-o", str(tmp_path / "wide.pt"),
+                             "--factor", "2", "--noise", "0", "--name", "wide"],
+                            cwd=root, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    original, wide = load_bundle(DEFAULT_MODEL), load_bundle(tmp_path / "wide.pt")
+    assert wide.name == "wide" and wide.network.config.channels == tuple(2 * c for c in original.network.config.channels)
+    # The heads read the narrow network's tokens: none is carried over, and the file says how it unprojects.
+    assert wide.refinement is None and wide.vote is None and wide.vote_intensity is None
+    assert "refined" not in wide.available_rules() and "voted" not in wide.available_rules()
+    assert (wide.pipeline.unprojection, wide.pipeline.threshold) == ("nearest_sampled", 0.5)
+    assert wide.pipeline.elevation_band_deg == original.pipeline.elevation_band_deg
+    assert wide.metadata["widened_from"]["sha256"] == original.sha256
+    features, paths = _inputs(original.network.config)
+    with torch.no_grad():
+        torch.testing.assert_close(wide.network(features, paths), original.network(features, paths), rtol=1e-4, atol=1e-4)
