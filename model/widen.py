@@ -65,9 +65,9 @@ def _tile(channels: int, factor: int) -> torch.Tensor:
 
 def _per_head(parts: int, heads: int, head_dim: int, factor: int) -> torch.Tensor:
     """Old index of each new one in a (parts, heads, head_dim) layout whose head_dim is copied."""
-    new = torch.arange(parts * heads * head_dim * factor).reshape(parts, heads, head_dim * factor)
-    part, head, dim = (new // (heads * head_dim * factor), (new // (head_dim * factor)) % heads,
-                       new % (head_dim * factor) % head_dim)
+    part = torch.arange(parts)[:, None, None]
+    head = torch.arange(heads)[None, :, None]
+    dim = torch.arange(head_dim * factor)[None, None, :] % head_dim
     return (part * heads * head_dim + head * head_dim + dim).reshape(-1)
 
 
@@ -157,6 +157,4 @@ class _Widener:
     def fuse(self, wide: nn.Linear, old: nn.Linear) -> None:
         """A linear layer over cat([x, skip]) of two copied vectors of `channels` each."""
         channels = old.out_features
-        new = torch.arange(2 * channels * self.factor)
-        part, within = new // (channels * self.factor), new % (channels * self.factor) % channels
-        self.linear(wide, old, out_index=_tile(channels, self.factor), in_index=part * channels + within)
+        self.linear(wide, old, out_index=_tile(channels, self.factor), in_index=_per_head(2, 1, channels, self.factor))

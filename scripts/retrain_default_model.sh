@@ -156,25 +156,23 @@ heads_anew v14 "$RUNS/net_v14_kept.pt" "$REFINE8 $DATA/rooms_refine $DATA/rooms_
 # and the version-3 mirror columns, the votes with more reflector-free scans: vpr-cpu-v26, written
 # to model/weights/v26.pt; v14 stays the default (docs/RESULTS.md, "A wider network").
 halls=bare_hall_high
-halls_r=bare_hall_high_reflectors
-$VPR synth -o "$DATA/high_train" --kinds $halls --count 24 --seed 700 --wide-elevation
-$VPR synth -o "$DATA/high_train_narrow" --kinds $halls --count 12 --seed 740
-$VPR synth -o "$DATA/hr_train" --kinds $halls_r --count 24 --seed 700 --wide-elevation
-$VPR synth -o "$DATA/hr_train_narrow" --kinds $halls_r --count 12 --seed 740
+both_hall_kinds() {   # NAME COUNT SEED [synth options]: high_NAME reflector-free, hr_NAME with reflectors, same seeds
+    local name=$1 count=$2 seed=$3; shift 3
+    $VPR synth -o "$DATA/high_$name" --kinds $halls --count "$count" --seed "$seed" "$@"
+    $VPR synth -o "$DATA/hr_$name" --kinds bare_hall_high_reflectors --count "$count" --seed "$seed" "$@"
+}
+both_hall_kinds train 24 700 --wide-elevation
+both_hall_kinds train_narrow 12 740
+both_hall_kinds refine 4 780 --wide-elevation
+both_hall_kinds refine_narrow 2 790
+both_hall_kinds stack 2 800 --wide-elevation
+both_hall_kinds stack_narrow 1 810
 $VPR synth -o "$DATA/high_val" --kinds $halls --count 6 --seed 550 --wide-elevation
 $VPR synth -o "$DATA/high_val_narrow" --kinds $halls --count 6 --seed 560
 $VPR synth -o "$DATA/high_val2" --kinds $halls --count 6 --seed 570 --wide-elevation
 $VPR synth -o "$DATA/high_val2_narrow" --kinds $halls --count 6 --seed 580
-$VPR synth -o "$DATA/high_refine" --kinds $halls --count 4 --seed 780 --wide-elevation
-$VPR synth -o "$DATA/high_refine_narrow" --kinds $halls --count 2 --seed 790
-$VPR synth -o "$DATA/hr_refine" --kinds $halls_r --count 4 --seed 780 --wide-elevation
-$VPR synth -o "$DATA/hr_refine_narrow" --kinds $halls_r --count 2 --seed 790
 PYTHONPATH=. .venv/bin/python -m bench.partial_bases -o "$DATA/partial_bases_refine" --seeds 920-939
 for f in "$DATA"/partial_bases_refine/*.ply; do $VPR synth -o "$DATA/base_refine/$(basename "$f" .ply)" --base "$f" --count 2 --seed 8500; done
-$VPR synth -o "$DATA/high_stack" --kinds $halls --count 2 --seed 800 --wide-elevation
-$VPR synth -o "$DATA/high_stack_narrow" --kinds $halls --count 1 --seed 810
-$VPR synth -o "$DATA/hr_stack" --kinds $halls_r --count 2 --seed 800 --wide-elevation
-$VPR synth -o "$DATA/hr_stack_narrow" --kinds $halls_r --count 1 --seed 810
 $VPR synth -o "$DATA/bare_stack" --kinds bare_room --count 8 --seed 260 --wide-elevation
 $VPR synth -o "$DATA/bare_stack_narrow" --kinds bare_room --count 4 --seed 270
 $VPR synth -o "$DATA/high_stack2" --kinds $halls --count 4 --seed 820 --wide-elevation
