@@ -18,7 +18,9 @@ weigh scans without ghosts, and one run's snapshots 100 steps apart removed 0.00
 the same bare rooms (docs/RESULTS.md, "A threshold-free snapshot choice"); where none is within
 the limit, `--if-none least-removed` keeps the one whose worst group loses the least. The output is
 the run's model file with the kept network; its head still needs training on it
-(scripts/retrain_head.py).
+(scripts/retrain_head.py). `--average N` adds, for every N consecutive snapshots, the mean of
+their weights as one more candidate (model/weight_average.py), judged by the same rule; an
+average's entry has the last step of its window as its step and lists the steps it averaged.
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ from cli.inputs import DEFAULT_VALIDATION_GROUPS, validation_group
 from model.checkpoint import load_bundle, save_bundle
 from model.clean import set_cpu_threads
 from model.evaluation import point_metrics
+from model.weight_average import mean_weights
 from model.training import SampleLoader, best_threshold_point, network_point_scores, snapshot_dir, validate
 
 
@@ -45,6 +48,8 @@ def main() -> None:
     parser.add_argument("--with-run-best", action="store_true",
                         help="also the run's own network (its best pooled validation step), which often "
                              "falls between snapshots")
+    parser.add_argument("--average", type=int, default=0, metavar="N",
+                        help="also the mean weights of every N consecutive snapshots (0: none)")
     parser.add_argument("--score", choices=SCORES, default="f1",
                         help="f1: each group's pooled F1 at 0.5; best-f1: at its best threshold in 0.30-0.90")
     parser.add_argument("--flip-average", action="store_true",
@@ -70,6 +75,15 @@ def main() -> None:
     candidates = dict(sorted(candidates.items()))
     if not candidates:
         raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
+    if args.average < 0 or args.average == 1:
+        raise SystemExit(f"--average {args.average}: give 2 or more consecutive snapshots to average, or 0")
+    # Keyed by (last step, steps averaged): a single snapshot is (step, (step,)).
+    candidates = {(step, (step,)): weights for step, weights in candidates.items()}
+    singles = sorted(candidates)
+    for start in range(len(singles) - args.average + 1 if args.average else 0):
+        window = singles[start:start + args.average]
+        steps = tuple(step for step, _ in window)
+        candidates[(steps[-1], steps)] = mean_weights([candidates[key] for key in window])
     if args.flip_average:
         bundle.pipeline = bundle.pipeline.model_copy(update={"flip_average": True})
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
@@ -87,19 +101,22 @@ def main() -> None:
     scored = []
     print("| step | " + " | ".join([*groups, "mean", *(f"{name} removed" for name in clean)]) + " |\n|---|"
           + "---|" * (len(groups) + 1 + len(clean)))
-    for step, weights in candidates.items():
+    for (step, steps), weights in candidates.items():
         bundle.network.load_state_dict(weights)
         # The reflector-free groups first: a snapshot that cannot be kept is not scored (the
         # validation groups cost several times more than the bare rooms).
         removed = {name: removed_percent(bundle.network, samples, pipeline) for name, samples in clean.items()}
         eligible = all(v <= args.max_removed for v in removed.values())
         entry = {"step": step, "groups": {}, "mean_f1": None, "removed_percent": removed, "eligible": eligible}
+        if len(steps) > 1:
+            entry["averaged_steps"] = list(steps)
         if eligible:
             score_groups(entry)
         scored.append(entry)
         shown = ([f"{v:.3f}" for v in [*entry["groups"].values(), entry["mean_f1"]]] if eligible
                  else ["not scored"] * (len(groups) + 1))
-        print(f"| {step} | " + " | ".join(shown) + " |" + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
+        label = f"mean of {steps[0]}-{step}" if len(steps) > 1 else str(step)
+        print(f"| {label} | " + " | ".join(shown) + " |" + "".join(f" {v:.3f} % |" for v in removed.values()), flush=True)
     eligible = [s for s in scored if s["eligible"]]
     rule = f"mean of the validation groups' {SCORES[args.score]}"
     if not eligible and args.if_none == "least-removed":
@@ -108,7 +125,7 @@ def main() -> None:
         # one within every limit may not exist; the fallback is fixed before looking, not chosen
         # after (docs/RESULTS.md, vpr-cpu-v21 and v22).
         least = min(scored, key=lambda s: max(s["removed_percent"].values()))
-        bundle.network.load_state_dict(candidates[least["step"]])
+        bundle.network.load_state_dict(candidates[candidate_key(least)])
         score_groups(least)
         print(f"no snapshot within {args.max_removed} % of every reflector-free group; step {least['step']} "
               f"loses the least at worst ({max(least['removed_percent'].values()):.3f} %)")
@@ -117,13 +134,19 @@ def main() -> None:
         raise SystemExit(f"no snapshot removes at most {args.max_removed} % of every reflector-free group "
                          f"({', '.join(clean)}); nothing written")
     best = max(eligible, key=lambda s: s["mean_f1"])
-    bundle.network.load_state_dict(candidates[best["step"]])
+    bundle.network.load_state_dict(candidates[candidate_key(best)])
     bundle.network.eval()
-    bundle.metadata["kept_snapshot"] = {"step": best["step"], "rule": rule,
+    bundle.metadata["kept_snapshot"] = {"step": best["step"], "averaged_steps": best.get("averaged_steps"), "rule": rule,
                                         "max_removed_percent": args.max_removed if clean else None,
                                         "snapshots": scored}
-    print(f"keeping step {best['step']} (mean F1 {best['mean_f1']:.4f})")
+    kept = f"the mean of steps {best['averaged_steps']}" if "averaged_steps" in best else f"step {best['step']}"
+    print(f"keeping {kept} (mean F1 {best['mean_f1']:.4f})")
     print(args.output, save_bundle(bundle, args.output))
+
+
+def candidate_key(entry: dict) -> tuple[int, tuple[int, ...]]:
+    """A scored entry's key among the candidates: (last step, the steps its weights average)."""
+    return entry["step"], tuple(entry.get("averaged_steps", (entry["step"],)))
 
 
 SCORES = {"f1": "F1 at 0.5", "best-f1": "best F1 over thresholds 0.30-0.90"}

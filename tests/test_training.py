@@ -236,6 +236,21 @@ def test_snapshots_keep_the_network_every_so_many_steps_and_one_is_chosen_by_the
     scored = {s["step"]: s["groups"] for s in load_bundle(out).metadata["kept_snapshot"]["snapshots"]}
     assert sorted(scored) == [2, 3, 4, 6] and scored[3] == scored[6]
 
+    # --average 2: the mean weights of each two consecutive snapshots join as candidates, scored
+    # like the rest; the kept network is the weights of the entry the rule picked.
+    from model.weight_average import mean_weights
+    result = select("--average", "2")
+    assert result.returncode == 0, result.stderr
+    kept = load_bundle(out).metadata["kept_snapshot"]
+    assert [(s["step"], s.get("averaged_steps")) for s in kept["snapshots"]] == [
+        (2, None), (4, None), (6, None), (4, [2, 4]), (6, [4, 6])]
+    best = max(kept["snapshots"], key=lambda s: s["mean_f1"])
+    assert (kept["step"], kept["averaged_steps"]) == (best["step"], best.get("averaged_steps"))
+    steps = best.get("averaged_steps") or [best["step"]]
+    expected = mean_weights([torch.load(snapshot_dir(checkpoint) / f"step_{s:06d}.pt", weights_only=True) for s in steps])
+    assert all(torch.equal(expected[k], v) for k, v in load_bundle(out).network.state_dict().items())
+    assert "--average 1" in select("--average", "1").stderr
+
     # --score best-f1: each group at its best threshold in 0.30-0.90, which 0.5 is one of, so no
     # group scores below its F1 at 0.5; the rule is recorded.
     result = select("--with-run-best", "--score", "best-f1")
