@@ -5,17 +5,17 @@ without the mirror columns and the network's cell columns), the head itself, and
 
 bench.pipeline_bench's 1M-point street (ghost-heavy: about half its points pass the head's gate),
 everything on one thread so that the parts add up (`vpr clean` runs the head's chunks on two),
-best of three. Prints one row per model.
+best of three after a warm-up. Prints one row per model.
 """
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from bench.head_cost import best_seconds
 from bench.pipeline_bench import street_points
 from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
@@ -24,15 +24,6 @@ from model.prepare import prepare
 from model.refinement import MapTables, MirrorGeometry, point_features
 from model.unprojection import sorted_point_layers
 from model.vote import vote_scores
-
-
-def best_seconds(run, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def split_row(path: Path, points: np.ndarray) -> dict:
@@ -51,16 +42,16 @@ def split_row(path: Path, points: np.ndarray) -> dict:
     layers = sorted_point_layers(layer_map, gated)
     mirror = MirrorGeometry.of(prepared, head.mirror) if head.mirror else None
     row.update(gated_points=int(gated.size), cell_columns=int(cells.shape[-1]), mirror_version=head.mirror)
-    row["features"] = best_seconds(lambda: point_features(layer_map, layers, prob, cells, tables, mirror))
+    row["features"] = best_seconds(lambda: point_features(layer_map, layers, prob, cells, tables, mirror), 3)
     row["features without mirror columns"] = best_seconds(
-        lambda: point_features(layer_map, layers, prob, cells, tables, None))
+        lambda: point_features(layer_map, layers, prob, cells, tables, None), 3)
     row["features without mirror or cell columns"] = best_seconds(
-        lambda: point_features(layer_map, layers, prob, None, tables, None))
+        lambda: point_features(layer_map, layers, prob, None, tables, None), 3)
     features = torch.from_numpy(point_features(layer_map, layers, prob, cells, tables, mirror))
     with torch.inference_mode():
-        row["head"] = best_seconds(lambda: head(features))
+        row["head"] = best_seconds(lambda: head(features), 3)
         scores[gated] = torch.sigmoid(head(features)).numpy()
-    row["vote"] = best_seconds(lambda: vote_scores(bundle.vote, prepared.points, scores.copy()))
+    row["vote"] = best_seconds(lambda: vote_scores(bundle.vote, prepared.points, scores.copy()), 3)
     return row
 
 
