@@ -19,7 +19,7 @@ from bench.head_cost import best_seconds
 from bench.pipeline_bench import street_points
 from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
-from model.inference import REFINE_GATE, neighbourhood_max, predict_cells
+from model.inference import gated_points, predict_cells
 from model.prepare import prepare
 from model.refinement import MapTables, MirrorGeometry, point_features
 from model.unprojection import sorted_point_layers
@@ -35,10 +35,7 @@ def split_row(path: Path, points: np.ndarray) -> dict:
     row = {"model": bundle.name, "inference": best_seconds(lambda: predict_cells(bundle, prepared), 2)}
     prob, cells = predict_cells(bundle, prepared)
     layer_map, tables = prepared.layer_map, MapTables.of(prob)
-    # The gate of refined_sorted_scores: only points near a cell at REFINE_GATE or above.
-    nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
-    scores = nearby[layer_map.sorted_pixel]
-    gated = np.flatnonzero(scores >= REFINE_GATE)
+    scores, gated = gated_points(layer_map, tables, prob.shape[1:])   # the points the head judges
     layers = sorted_point_layers(layer_map, gated)
     mirror = MirrorGeometry.of(prepared, head.mirror) if head.mirror else None
     row.update(gated_points=int(gated.size), cell_columns=int(cells.shape[-1]), mirror_version=head.mirror)

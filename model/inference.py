@@ -128,6 +128,14 @@ def voted_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, refined: np.
     return vote_scores(bundle.vote, prepared.points, refined, in_place)
 
 
+def gated_points(layer_map, tables: MapTables, image_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(every kept point's neighbourhood's highest cell probability, in the map's sorted order;
+    the sorted positions of those at REFINE_GATE or above, which the refinement head judges)."""
+    nearby = neighbourhood_max(tables.pixel_max.reshape(image_shape)).reshape(-1)
+    sorted_scores = nearby[layer_map.sorted_pixel]
+    return sorted_scores, np.flatnonzero(sorted_scores >= REFINE_GATE)
+
+
 def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
                           cell_feats: np.ndarray, brightness: IntensityTables | None = None) -> np.ndarray:
     """The refinement head's score of every kept point, in the map's sorted order: the head that
@@ -143,9 +151,7 @@ def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.n
     # a scan is such points, and the head's ~50 features a point are what it costs.
     tables = MapTables.of(prob)
     mirror = MirrorGeometry.of(prepared, head.mirror) if head.mirror else None
-    nearby = neighbourhood_max(tables.pixel_max.reshape(prob.shape[1:])).reshape(-1)
-    sorted_scores = nearby[layer_map.sorted_pixel]
-    candidates = np.flatnonzero(sorted_scores >= REFINE_GATE)
+    sorted_scores, candidates = gated_points(layer_map, tables, prob.shape[1:])
     # In chunks: the point features for a 10M-point scan at once would be 2 GB, and the
     # per-point layer bookkeeping another 0.7 GB. Chunks write disjoint positions, so the
     # threads share `sorted_scores` without a lock; at most `workers` chunks are in memory.

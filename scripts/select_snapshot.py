@@ -77,13 +77,12 @@ def main() -> None:
         raise SystemExit(f"no snapshots (step_*.pt) in {directory}")
     if args.average < 0 or args.average == 1:
         raise SystemExit(f"--average {args.average}: give 2 or more consecutive snapshots to average, or 0")
-    # Keyed by (last step, steps averaged): a single snapshot is (step, (step,)).
-    candidates = {(step, (step,)): weights for step, weights in candidates.items()}
+    # Keyed by the steps a candidate's weights average: a single snapshot is (step,).
+    candidates = {(step,): weights for step, weights in candidates.items()}
     singles = sorted(candidates)
     for start in range(len(singles) - args.average + 1 if args.average else 0):
         window = singles[start:start + args.average]
-        steps = tuple(step for step, _ in window)
-        candidates[(steps[-1], steps)] = mean_weights([candidates[key] for key in window])
+        candidates[sum(window, ())] = mean_weights([candidates[key] for key in window])
     if args.flip_average:
         bundle.pipeline = bundle.pipeline.model_copy(update={"flip_average": True})
     pipeline = bundle.pipeline.model_copy(update={"threshold": 0.5})
@@ -101,7 +100,8 @@ def main() -> None:
     scored = []
     print("| step | " + " | ".join([*groups, "mean", *(f"{name} removed" for name in clean)]) + " |\n|---|"
           + "---|" * (len(groups) + 1 + len(clean)))
-    for (step, steps), weights in candidates.items():
+    for steps, weights in candidates.items():
+        step = steps[-1]
         bundle.network.load_state_dict(weights)
         # The reflector-free groups first: a snapshot that cannot be kept is not scored (the
         # validation groups cost several times more than the bare rooms).
@@ -144,9 +144,9 @@ def main() -> None:
     print(args.output, save_bundle(bundle, args.output))
 
 
-def candidate_key(entry: dict) -> tuple[int, tuple[int, ...]]:
-    """A scored entry's key among the candidates: (last step, the steps its weights average)."""
-    return entry["step"], tuple(entry.get("averaged_steps", (entry["step"],)))
+def candidate_key(entry: dict) -> tuple[int, ...]:
+    """A scored entry's key among the candidates: the steps its weights average."""
+    return tuple(entry.get("averaged_steps", (entry["step"],)))
 
 
 SCORES = {"f1": "F1 at 0.5", "best-f1": "best F1 over thresholds 0.30-0.90"}
