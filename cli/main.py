@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from model.errors import ModelNotInstalledError, ScanInputError
@@ -17,6 +18,11 @@ COMMANDS = {
     "evaluate": "cli.evaluate_command",
     "submit": "cli.submit_command",
 }
+# Commands whose process ends as soon as their work is written and their output flushed, without
+# the interpreter's teardown: with torch loaded that takes 0.3-0.6 s on two cores (measured:
+# `import torch` exits in 1.85-2.26 s, with os._exit in 1.39-1.57 s), a tenth of `vpr clean`'s
+# 4 s budget for 1M points. Every file the command writes is closed before it returns.
+FAST_EXIT_COMMANDS = frozenset({"clean"})
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -43,5 +49,18 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> int:
+    """The `vpr` executable (and `python -m cli.main`): main() on sys.argv, then, for the
+    FAST_EXIT_COMMANDS, the process ends without the interpreter's teardown. main() itself returns
+    normally, so callers in a longer-lived process keep theirs."""
+    argv = sys.argv[1:]
+    code = main(argv)
+    if argv and argv[0] in FAST_EXIT_COMMANDS:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

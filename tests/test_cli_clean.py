@@ -189,3 +189,41 @@ def test_points_outside_the_models_elevations_are_kept_and_reported(tmp_path):
     assert np.all(np.load(labels)[outside] == 0)
     assert any("outside the elevations" in w and "kept, unjudged" in w for w in info["warnings"])
     assert "warning:" in result.stderr and "outside the elevations" in result.stderr
+
+
+def test_console_entry_ends_clean_without_teardown_and_others_normally(monkeypatch):
+    """`vpr clean`'s process ends with os._exit once main() has returned its code (the
+    interpreter's teardown with torch loaded is a tenth of its time budget); other commands, and
+    main() called in-process, return normally."""
+    import cli.main as cli_main
+
+    exits = []
+
+    def fake_exit(code):
+        exits.append(code)
+        raise SystemExit(code)
+
+    monkeypatch.setattr(cli_main.os, "_exit", fake_exit)
+    monkeypatch.setattr(cli_main, "main", lambda argv: 3)
+    monkeypatch.setattr(sys, "argv", ["vpr", "clean", "scan.npy"])
+    with pytest.raises(SystemExit):
+        cli_main.console_main()
+    assert exits == [3]
+    monkeypatch.setattr(sys, "argv", ["vpr", "evaluate", "data"])
+    assert cli_main.console_main() == 3
+    assert exits == [3]
+
+
+def test_fast_exit_leaves_every_output_complete(tmp_path):
+    """The process ends without teardown, so whatever it wrote must be flushed and closed by then:
+    the cleaned scan, the labels, the scores and the report all read back whole."""
+    scan = tmp_path / "room.npy"
+    np.save(scan, mirror_room()[0])
+    out, labels, scores, report = (tmp_path / name for name in ("out.npy", "labels.npy", "scores.npy", "r.json"))
+    result = run_vpr("clean", scan, "-o", out, "--labels-out", labels, "--scores-out", scores, "--report", report)
+    assert result.returncode == 0, result.stderr
+    points = len(np.load(scan))
+    assert len(np.load(labels)) == points and len(np.load(scores)) == points
+    info = json.loads(report.read_text())
+    assert info["points_in"] == points
+    assert len(np.load(out)) == info["points_out"]
