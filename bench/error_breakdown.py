@@ -33,13 +33,18 @@ def seed_range(text: str) -> list[int]:
     return list(range(int(first), int(last or first) + 1))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser()
+def add_regeneration_arguments(parser: argparse.ArgumentParser) -> None:
+    """--kinds, --seeds, --check and --model: which held-out scans to regenerate, and judge with what."""
     parser.add_argument("--kinds", default=REFLECTOR_KINDS)
     parser.add_argument("--seeds", type=seed_range, default=seed_range("1000-1003"))
     parser.add_argument("--check", type=Path, default=Path("data/test"),
                         help="directory whose files the regenerated scans must equal (skipped if absent)")
     parser.add_argument("--model", type=Path)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    add_regeneration_arguments(parser)
     parser.add_argument("--base", type=Path, help="scans of this base scene (as `vpr synth --base`) instead of --kinds")
     args = parser.parse_args()
     set_cpu_threads()

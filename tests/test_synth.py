@@ -161,11 +161,12 @@ def test_merge_chains_and_weights_by_intensity():
     distance = np.array([10.0, 10.4, 10.8, 5.0, 9.0])
     intensity = np.array([1.0, 1.0, 2.0, 1.0, 1.0])
     label = np.array([0, 0, 1, 0, 1], np.uint8)
-    p, d, i, lab = merge_close_returns(pulse, distance, intensity, label, separation=0.5)
+    p, d, i, lab, share = merge_close_returns(pulse, distance, intensity, label, separation=0.5)
     np.testing.assert_array_equal(p, [0, 1, 1])
     np.testing.assert_allclose(d, [(10.0 + 10.4 + 2 * 10.8) / 4.0, 5.0, 9.0])
     np.testing.assert_allclose(i, [4.0, 1.0, 1.0])
     np.testing.assert_array_equal(lab, [0, 0, 1])   # half the merged energy is virtual: not a majority
+    np.testing.assert_allclose(share, [0.5, 0.0, 1.0])
 
 
 def test_at_most_max_echoes_per_pulse_the_first_ones_kept():

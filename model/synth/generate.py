@@ -31,7 +31,10 @@ class SynthScan:
 
     points (N, 3) float32; labels (N,) uint8, 1 = virtual, 0 = real; intensity (N,) float32;
     pulse (N,) int32: the pulse's index in the scanner grid, row-major (elevation row, azimuth
-    column, see `ScannerParams.grid_shape`); echo (N,) uint8: echo number within the pulse.
+    column, see `ScannerParams.grid_shape`); echo (N,) uint8: echo number within the pulse;
+    echo_virtual_share (N,) float32: the share of the echo's energy that came from virtual returns,
+    strictly between 0 and 1 where the receiver merged a real return and a ghost into one echo
+    (its label is the larger share's). Not written to the files: bench modules regenerate it.
     """
 
     points: np.ndarray
@@ -39,6 +42,7 @@ class SynthScan:
     intensity: np.ndarray
     pulse: np.ndarray
     echo: np.ndarray
+    echo_virtual_share: np.ndarray
     kind: str
     seed: int
     scanner: ScannerParams
@@ -75,7 +79,7 @@ def simulate(scene: Scene, scanner: ScannerParams, rng: np.random.Generator) -> 
     points = directions[echoes.pulse] * echoes.range[:, None]
     return {"points": points.astype(np.float32), "labels": echoes.label.astype(np.uint8),
             "intensity": echoes.intensity.astype(np.float32), "pulse": echoes.pulse.astype(np.int32),
-            "echo": echoes.echo.astype(np.uint8)}
+            "echo": echoes.echo.astype(np.uint8), "echo_virtual_share": echoes.virtual_share}
 
 
 def _scanner_for(rng: np.random.Generator, scanner: ScannerParams | None, randomize_scanner: bool,
