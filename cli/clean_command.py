@@ -105,16 +105,15 @@ def run(args: argparse.Namespace) -> int:
         if path is not None and path.resolve() == args.input.resolve():
             raise ScanInputError(f"the {name} file would overwrite the input scan; choose another path")
 
-    # Imported here so that `vpr --help` and argument errors answer without loading torch.
-    from model.checkpoint import load_bundle
-    from model.clean import clean_scan, set_cpu_threads
+    # Imported here so that `vpr --help` and argument errors answer without loading anything.
+    from model.bundle_loader import BackgroundBundle
+    from model.clean import clean_scan, limit_malloc_arenas
     from model.scan_io import read_scan, resolve_output_format, write_scan
     from model.scan_io.origin import sidecar_origin
 
-    set_cpu_threads()
-    bundle = load_bundle(args.model)
-    if args.rule:
-        bundle = bundle.with_rule(args.rule, args.threshold)
+    limit_malloc_arenas()
+    # torch is imported and the model loaded in a thread while the scan is read and projected.
+    bundle = BackgroundBundle(args.model, args.rule, args.threshold)
     say(f"reading {args.input.name}")
     t0 = time.perf_counter()
     scan = read_scan(args.input)
@@ -124,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     say(f"{len(scan):,} points" + (f" in {len(stations)} stations" if len(stations) > 1 else ""))
     origin = args.origin if args.origin is not None else sidecar_origin(args.input)
     result = clean_scan(scan, bundle, origin, args.threshold, progress=say, use_intensity=not args.no_intensity)
+    bundle = bundle.ready()
     if result.intensity_used:
         say("the scan's intensity was read (--no-intensity: geometry alone)")
     for warning in result.warnings:

@@ -10,13 +10,11 @@ import torch
 from model.config import PipelineConfig
 from model.errors import ModelNotInstalledError, ScanInputError
 from model.file_hash import file_sha256
+from model.model_file import DEFAULT_MODEL, FORMAT  # noqa: F401  (the file's format, the installed model)
 from model.network import NetworkConfig, VirtualPointNet
 from model.refinement import MIRROR_COLUMNS, RefinementHead
 from model.unprojection import UNPROJECTION_RULES
 from model.vote import INTENSITY_FEATURES, VOTE_FEATURES, VoteHead
-
-FORMAT = "vpr-model/1"
-DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.pt"
 
 
 @dataclass
@@ -45,6 +43,21 @@ class ModelBundle:
     def reads_intensity(self) -> bool:
         """Whether any head of this model reads a scan's intensity."""
         return self.vote_intensity is not None or self.refinement_intensity is not None
+
+    # What model.clean reads before the network runs, which a model still loading
+    # (model.bundle_loader.BackgroundBundle) gives from its file's settings: the map's, the
+    # normals', the paths' and the elevation band's settings, and the network's path levels.
+    @property
+    def preparation(self) -> PipelineConfig:
+        return self.pipeline
+
+    @property
+    def path_levels(self) -> list[int]:
+        return self.network.config.path_levels
+
+    def ready(self) -> "ModelBundle":
+        """The loaded model: itself (a BackgroundBundle waits for its load)."""
+        return self
 
     def available_rules(self) -> tuple[str, ...]:
         """The unprojection rules this file's heads allow: the cell rules always, "refined" with a

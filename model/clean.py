@@ -1,4 +1,8 @@
-"""The whole method on one scan: 3D -> Layer-Wise Nearest Point Map -> network -> labels -> 3D."""
+"""The whole method on one scan: 3D -> Layer-Wise Nearest Point Map -> network -> labels -> 3D.
+
+`bundle` is a ModelBundle or a model still loading (model.bundle_loader.BackgroundBundle): until
+the map is prepared only its `preparation` settings, `path_levels` and `reads_intensity()` are
+read, then `ready()` gives the loaded model."""
 from __future__ import annotations
 
 import os
@@ -6,15 +10,19 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-import numpy as np
-import torch
+from typing import TYPE_CHECKING
 
-from model.checkpoint import ModelBundle
+import numpy as np
+
 from model.elevation_band import inside_band, outside_band_warning
-from model.inference import REFINE_GATE, predict_cells, reads_intensity, score_points
 from model.intensity import sorted_rank
 from model.prepare import prepare
 from model.projection import check_points
+
+# Nothing here imports torch before the map is prepared: `vpr clean` imports it in another thread
+# meanwhile (model/bundle_loader.py). The network's modules are imported where they are used.
+if TYPE_CHECKING:
+    from model.checkpoint import ModelBundle
 
 
 @dataclass
@@ -47,8 +55,7 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     local = points.astype(np.float64, copy=False)
     if origin.any():
         local = local - origin
-    threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
-    band = bundle.pipeline.elevation_band_deg
+    band = bundle.preparation.elevation_band_deg
     inside = inside_band(local, band)
     if inside is None:
         result = _clean_judged(local, bundle, threshold, progress, intensity)
@@ -62,14 +69,19 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     return result
 
 
-def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float,
+def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float | None,
                   progress: Callable[[str], None] | None, intensity: np.ndarray | None) -> CleanResult:
     """clean_points on the points the model judges, already in the sensor frame."""
     timings: dict[str, float] = {}
     say = progress or (lambda message: None)
 
     say("projecting to the Layer-Wise Nearest Point Map")
-    prepared = prepare(local, bundle.pipeline, bundle.network.config.path_levels, timings)
+    prepared = prepare(local, bundle.preparation, bundle.path_levels, timings)
+    bundle = bundle.ready()
+    # Imported once the map is prepared: it imports torch, which may still be being imported.
+    from model.inference import REFINE_GATE, predict_cells, reads_intensity, score_points
+
+    threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
     say("running the network")
     t0 = time.perf_counter()
     prob, cell_feats = predict_cells(bundle, prepared)
@@ -135,8 +147,8 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
     None to judge by geometry alone."""
     station = scan.station_list()[station_index]
     started = time.perf_counter()
-    threshold = bundle.pipeline.threshold if threshold is None else float(threshold)
     if len(station.index) == 0:
+        threshold = bundle.ready().pipeline.threshold if threshold is None else float(threshold)
         result = CleanResult(np.zeros(0, np.float32), np.zeros(0, np.uint8), threshold, 0)
     else:
         local, warnings = station_points(scan, station, origin)
@@ -210,9 +222,17 @@ def file_intensity(scan, bundle: ModelBundle) -> np.ndarray | None:
 
 
 def set_cpu_threads(threads: int | None = None) -> None:
-    """Torch uses the cores this process owns (sched_getaffinity), not every core of the host."""
-    torch.set_num_threads(threads or len(os.sched_getaffinity(0)))
+    """Torch uses the cores this process owns (sched_getaffinity), not every core of the host;
+    glibc keeps at most MALLOC_ARENAS arenas."""
+    set_torch_threads(threads)
     limit_malloc_arenas()
+
+
+def set_torch_threads(threads: int | None = None) -> None:
+    """torch's threads: as many as the cores this process owns (sched_getaffinity)."""
+    import torch
+
+    torch.set_num_threads(threads or len(os.sched_getaffinity(0)))
 
 
 MALLOC_ARENAS = int(os.environ.get("VPR_MALLOC_ARENAS", "2"))

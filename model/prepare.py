@@ -3,16 +3,20 @@ surface and its normals, the per-cell features and the path keys of every U-Net 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from model.config import PipelineConfig
 from model.features import cell_features
 from model.normals import FirstSurface, estimate_normals, first_surface, perturb_normals
-from model.path_attention import PathCSR
 from model.projection import LayerMap, interval_map, layerwise_nearest_map
 from model.ray_paths import PathKeys, path_keys_per_level, sample_paths
+
+# Preparing a map needs no torch (`vpr clean` imports it beside the preparation,
+# model/bundle_loader.py); only batch_csr, which feeds the network, does.
+if TYPE_CHECKING:
+    from model.path_attention import PathCSR
 
 
 @dataclass
@@ -69,6 +73,10 @@ def gather_float32(points: np.ndarray, order: np.ndarray, chunk: int = 1 << 20) 
 
 def batch_csr(keys_per_sample: list[PathKeys]) -> PathCSR:
     """One CSR over a batch: sample b's pixels are offset by b * H * W (the network's flattening)."""
+    import torch
+
+    from model.path_attention import PathCSR
+
     rows, cols = [], []
     offset = 0
     for keys in keys_per_sample:
