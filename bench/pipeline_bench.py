@@ -1,6 +1,7 @@
 """Seconds per stage of the method on these CPUs, from 1M to 10M points.
 
     .venv/bin/python -m bench.pipeline_bench [--model PATH] [--sizes 1,10] [--skip-process] [--installed-only]
+    .venv/bin/python -m bench.pipeline_bench --process-only --process-runs 5 --sizes 1 --checkout ../before
 
 Stages timed in-process (best of two runs): projection (the Layer-Wise Nearest Point Map), normals, paths and
 features, one inference, unprojection. Then `vpr clean` as a whole process (start-up, reading and
@@ -56,7 +57,9 @@ def stage_row(label: str, points: np.ndarray, bundle: ModelBundle, repeats: int 
     return f"| {label} | {len(points) / 1e6:.1f}M | {cells} | {total:.2f} |"
 
 
-def process_row(points: np.ndarray, model: Path | None) -> str:
+def process_row(points: np.ndarray, model: Path | None, checkout: Path | None = None) -> str:
+    """`vpr clean` of `points` as a whole process; `checkout`: run that directory's code (a
+    `git worktree` of another commit, to compare start-ups in one sitting), else this one's."""
     with tempfile.TemporaryDirectory() as tmp:
         scan = Path(tmp) / "scan.npy"
         np.save(scan, points.astype(np.float32))
@@ -64,13 +67,14 @@ def process_row(points: np.ndarray, model: Path | None) -> str:
         command = [sys.executable, "-m", "cli.main", "clean", str(scan), "-o", str(Path(tmp) / "out.npy"), "-q",
                    "--report", str(report)]
         if model:
-            command += ["--model", str(model)]
+            command += ["--model", str(Path(model).resolve())]
         start = time.perf_counter()
-        subprocess.run(command, check=True)
+        subprocess.run(command, check=True, cwd=checkout)   # `-m cli.main` imports from the working directory
         seconds = time.perf_counter() - start
         # The process's own high-water mark: a fork of this (large) process would count ours too.
         peak_mb = json.loads(report.read_text())["peak_memory_mb"]
-    return f"| `vpr clean` whole process | {len(points) / 1e6:.1f}M | {seconds:.2f} s | {peak_mb:.0f} MB |"
+    where = f" ({checkout})" if checkout else ""
+    return f"| `vpr clean` whole process{where} | {len(points) / 1e6:.1f}M | {seconds:.2f} s | {peak_mb:.0f} MB |"
 
 
 def main() -> None:
@@ -80,10 +84,17 @@ def main() -> None:
     parser.add_argument("--skip-process", action="store_true")
     parser.add_argument("--installed-only", action="store_true",
                         help="only the installed model: no untrained 256 x 512 and 512 x 1024 rows")
+    parser.add_argument("--process-only", action="store_true", help="only the whole-process runs")
+    parser.add_argument("--process-runs", type=int, default=1, help="rounds of whole-process runs")
+    parser.add_argument("--checkout", type=Path, action="append",
+                        help="also run the whole process from this checkout's code (repeatable; each "
+                             "round runs this one, then each checkout, alternately)")
     args = parser.parse_args()
     set_cpu_threads()
     sizes = [float(s) for s in args.sizes.split(",")]
     clouds = {size: street_points(size) for size in sizes}
+    if args.process_only:
+        return print_process_rows(clouds, args.model, args.process_runs, args.checkout or [])
     print(f"torch threads: {torch.get_num_threads()}, cores: {os.cpu_count()}\n")
     print("| pipeline | points | projection | normals | paths + features | inference | unprojection | total |")
     print("|---|---|---|---|---|---|---|---|")
@@ -97,9 +108,15 @@ def main() -> None:
             print(stage_row(label, points, bundle), flush=True)
     del bundles
     if not args.skip_process:
-        print("\n| run | points | wall time | peak RSS |\n|---|---|---|---|")
-        for size, points in clouds.items():
-            print(process_row(points, args.model), flush=True)
+        print_process_rows(clouds, args.model, args.process_runs, args.checkout or [])
+
+
+def print_process_rows(clouds: dict, model: Path | None, runs: int, checkouts: list[Path]) -> None:
+    print("\n| run | points | wall time | peak RSS |\n|---|---|---|---|")
+    for points in clouds.values():
+        for _ in range(runs):
+            for checkout in [None, *checkouts]:
+                print(process_row(points, model, checkout), flush=True)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Where a model's unprojection time goes: the refinement head's point features (with and
 without the mirror columns and the network's cell columns), the head itself, and the vote.
 
-    PYTHONPATH=. .venv/bin/python -m bench.unprojection_split model/weights/default.pt model/weights/v26.pt
+    PYTHONPATH=. .venv/bin/python -m bench.unprojection_split model/weights/v14.pt model/weights/default.pt
 
 bench.pipeline_bench's 1M-point street (ghost-heavy: about half its points pass the head's gate),
 everything on one thread so that the parts add up (`vpr clean` runs the head's chunks on two),

@@ -9,9 +9,9 @@
 # scans neither the network nor the head saw: vpr-cpu-v10. Then, on the same scans, the intensity
 # vote for scans that carry intensity: vpr-cpu-v11. Then stage 8 on a wider field of view and its
 # heads anew: vpr-cpu-v13. Then stage 9 with bare rooms, with and without reflectors, and its heads
-# anew: vpr-cpu-v14, the default. Then stage 10: v13's network twice as wide, trained on stage 9's
-# scans and high halls, and its heads anew: vpr-cpu-v26, model/weights/v26.pt beside the default
-# (over the 1M-points time budget). About 9.5 h on 2 CPU cores.
+# anew: vpr-cpu-v14, model/weights/v14.pt beside the default (the default before v26). Then stage
+# 10: v13's network twice as wide, trained on stage 9's scans and high halls, and its heads anew:
+# vpr-cpu-v26, the default. About 9.5 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -153,8 +153,8 @@ heads_anew v14 "$RUNS/net_v14_kept.pt" "$REFINE8 $DATA/rooms_refine $DATA/rooms_
 # v13's function), trained on stage 9's scans and bare halls scanned from high up, with and without
 # free-standing reflectors; among the snapshots within 0.2 % on six reflector-free limit sets, the
 # best mean over stage 9's six groups (step 500); then heads anew, the head with evidence dropout
-# and the version-3 mirror columns, the votes with more reflector-free scans: vpr-cpu-v26, written
-# to model/weights/v26.pt; v14 stays the default (docs/RESULTS.md, "A wider network").
+# and the version-3 mirror columns, the votes with more reflector-free scans: vpr-cpu-v26, the
+# default (docs/RESULTS.md, "A wider network"); v14 beside it as model/weights/v14.pt.
 halls=bare_hall_high
 both_hall_kinds() {   # NAME COUNT SEED [synth options]: high_NAME reflector-free, hr_NAME with reflectors, same seeds
     local name=$1 count=$2 seed=$3; shift 3
@@ -194,5 +194,4 @@ $DATA/hr_refine_narrow $DATA/base_refine/*"
 STACK10="$STACK9 $DATA/high_stack $DATA/high_stack_narrow $DATA/hr_stack $DATA/hr_stack_narrow $DATA/bare_stack \
 $DATA/bare_stack_narrow $DATA/high_stack2"
 heads_anew v26 "$RUNS/net_v26_kept.pt" "$REFINE10" "$VAL9" "$STACK10" "--evidence-dropout 0.5 --mirror-version 3"
-cp "$RUNS/cpu_v26.pt" model/weights/v26.pt
-cp "$RUNS/cpu_v14.pt" model/weights/default.pt   # heads_anew installed v26 on the way
+cp "$RUNS/cpu_v14.pt" model/weights/v14.pt   # heads_anew installed each model in turn; v26's is the last

@@ -1,7 +1,7 @@
 """Write a copy of a model file whose pipeline projects to another ERP size, the weights unchanged:
 the start of a fine-tuning run at that size (`vpr finetune` keeps a model's map settings).
 
-    PYTHONPATH=. .venv/bin/python scripts/set_map_size.py model/weights/default.pt -o runs/v14_256.pt \
+    PYTHONPATH=. .venv/bin/python scripts/set_map_size.py model/weights/v14.pt -o runs/v14_256.pt \
         --height 256 --width 512 --name vpr-cpu-v14-256
 
 The network is convolutional and its attention windows are counted in pixels, so it runs at any

@@ -19,7 +19,7 @@ from tests.conftest import mirror_room
 SHIPPED = Path(__file__).resolve().parents[1] / "model" / "weights"
 
 
-@pytest.mark.parametrize("name", ["default.pt", "v26.pt"])
+@pytest.mark.parametrize("name", ["default.pt", "v14.pt"])
 def test_header_holds_what_the_loaded_shipped_model_has(name):
     header, bundle = read_header(SHIPPED / name), load_bundle(SHIPPED / name)
     assert header.name == bundle.name

@@ -12,7 +12,7 @@ from model.synth import ScannerParams, generate_scan
 WEIGHTS = Path(__file__).resolve().parent.parent / "model" / "weights"
 
 
-@pytest.mark.parametrize("name, rule", [("default.pt", "voted"), ("v26.pt", "voted"), ("v6.pt", "refined")])
+@pytest.mark.parametrize("name, rule", [("default.pt", "voted"), ("v14.pt", "voted"), ("v6.pt", "refined")])
 def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else(name, rule):
     bundle = load_bundle(WEIGHTS / name)
     assert bundle.pipeline.unprojection == rule and 0.3 <= bundle.pipeline.threshold <= 0.9
