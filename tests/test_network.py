@@ -1,9 +1,12 @@
 """The network's shapes, the locality of ray-path attention inside it, and the masked loss."""
 import numpy as np
+import pytest
 import torch
+import torch.nn.functional as F
+from torch import nn
 
 from model.loss import masked_bce
-from model.network import NetworkConfig, RayPathAttention, VirtualPointNet
+from model.network import NetworkConfig, RayPathAttention, VirtualPointNet, _circular_conv
 from model.prepare import batch_csr, prepare
 from model.config import PipelineConfig
 from model.ray_paths import PathKeys
@@ -68,3 +71,23 @@ def test_a_training_step_reaches_every_parameter():
     loss.backward()
     missing = [name for name, p in network.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()]
     assert not missing, missing
+
+
+@pytest.mark.parametrize("kind", ["depthwise 3x3", "strided 4x4"])
+def test_channels_last_circular_conv_is_the_padded_conv(kind):
+    """The convs run on channels-last images padded in that layout; the result must be the conv of
+    the (N, C, H, W) image padded circularly in width and with zeros in height, values and grads."""
+    torch.manual_seed(0)
+    conv = nn.Conv2d(6, 6, 3, groups=6) if kind == "depthwise 3x3" else nn.Conv2d(6, 10, 4, stride=2)
+    images = torch.randn(3, 8, 16, 6, requires_grad=True)          # (N, H, W, C)
+    reference = F.pad(F.pad(images.permute(0, 3, 1, 2), (1, 1, 0, 0), mode="circular"), (0, 0, 1, 1))
+    expected = conv(reference).permute(0, 2, 3, 1)
+    got = _circular_conv(conv, images, 1)
+    assert got.shape == expected.shape
+    torch.testing.assert_close(got, expected)
+    weights = torch.randn_like(expected)
+    grad_got, = torch.autograd.grad((got * weights).sum(), images)
+    grad_expected, = torch.autograd.grad((expected * weights).sum(), images)
+    torch.testing.assert_close(grad_got, grad_expected)
+    # The azimuth wraps: the first column's output reads the last input column.
+    assert not torch.allclose(got[:, :, 0], conv(F.pad(images.permute(0, 3, 1, 2), (1, 1, 1, 1)))[:, :, :, 0].permute(0, 2, 1))
