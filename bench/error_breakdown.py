@@ -33,6 +33,14 @@ def seed_range(text: str) -> list[int]:
     return list(range(int(first), int(last or first) + 1))
 
 
+def checked(scan, check: Path):
+    """`scan` (regenerated), after making sure it is the file of `check` with its name, if there is one."""
+    stored = check / f"{scan_stem(scan.kind, scan.seed)}.npy"
+    if stored.exists() and not np.array_equal(np.load(stored)[:, :3], scan.points):
+        raise SystemExit(f"{stored} is not the scan the generator gives for {scan.kind} seed {scan.seed}")
+    return scan
+
+
 def add_regeneration_arguments(parser: argparse.ArgumentParser) -> None:
     """--kinds, --seeds, --check and --model: which held-out scans to regenerate, and judge with what."""
     parser.add_argument("--kinds", default=REFLECTOR_KINDS)
@@ -56,10 +64,7 @@ def main() -> None:
     table: dict[tuple, list[int]] = defaultdict(lambda: [0, 0])
     for kind in args.kinds.split(","):
         for seed in args.seeds:
-            scan = generate_scan_from_base(base, seed) if args.base else generate_scan(kind, seed)
-            stored = args.check / f"{scan_stem(kind, seed)}.npy"
-            if stored.exists() and not np.array_equal(np.load(stored)[:, :3], scan.points):
-                raise SystemExit(f"{stored} is not the scan the generator gives for {kind} seed {seed}")
+            scan = checked(generate_scan_from_base(base, seed) if args.base else generate_scan(kind, seed), args.check)
             labels = clean_points(scan.points, bundle).labels.astype(bool)
             virtual = scan.labels.astype(bool)
             later = scan.echo > 0

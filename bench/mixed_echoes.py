@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.error_breakdown import add_regeneration_arguments
+from bench.error_breakdown import add_regeneration_arguments, checked
 from model.checkpoint import load_bundle
 from model.clean import clean_points, set_cpu_threads
+from model.evaluation import metrics_from_counts
 from model.synth import generate_scan
-from model.synth.writer import scan_stem
 
 GROUPS = ("mixed", "pure first return", "pure later return")
 
@@ -38,22 +38,12 @@ def echo_groups(scan) -> dict[str, np.ndarray]:
             "pure later return": ~mixed & (scan.echo > 0)}
 
 
-def prf(tp: int, fp: int, fn: int) -> dict[str, float]:
-    precision = tp / (tp + fp) if tp + fp else 0.0
-    recall = tp / (tp + fn) if tp + fn else 0.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    return {"precision": precision, "recall": recall, "f1": f1}
-
-
 def tally(kinds: list[str], seeds: list[int], bundle, check: Path) -> dict:
     """Per kind and pooled: points, false positives and false negatives of each echo group."""
     counts: dict = {}
     for kind in kinds:
         for seed in seeds:
-            scan = generate_scan(kind, seed)
-            stored = check / f"{scan_stem(kind, seed)}.npy"
-            if stored.exists() and not np.array_equal(np.load(stored)[:, :3], scan.points):
-                raise SystemExit(f"{stored} is not the scan the generator gives for {kind} seed {seed}")
+            scan = checked(generate_scan(kind, seed), check)
             removed = clean_points(scan.points, bundle, intensity=scan.intensity).labels.astype(bool)
             virtual = scan.labels.astype(bool)
             for name in (kind, "pooled"):
@@ -75,10 +65,12 @@ def summary(row: dict) -> dict:
     pure = {key: total[key] - row["mixed"][key] for key in total}
     errors = total["fp"] + total["fn"]
     mixed_errors = row["mixed"]["fp"] + row["mixed"]["fn"]
-    return {"all": prf(total["tp"], total["fp"], total["fn"]),
-            "without_mixed": prf(pure["tp"], pure["fp"], pure["fn"]),
+    points = total["real"] + total["virtual"]
+    return {"all": metrics_from_counts(total["tp"], total["fp"], total["fn"], points),
+            "without_mixed": metrics_from_counts(pure["tp"], pure["fp"], pure["fn"],
+                                                 pure["real"] + pure["virtual"]),
             "mixed_points": row["mixed"]["real"] + row["mixed"]["virtual"],
-            "points": total["real"] + total["virtual"],
+            "points": points,
             "mixed_share_of_errors": mixed_errors / errors if errors else 0.0}
 
 

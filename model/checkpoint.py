@@ -10,8 +10,8 @@ import torch
 from model.config import PipelineConfig
 from model.errors import ModelNotInstalledError, ScanInputError
 from model.file_hash import file_sha256
-from model.model_file import DEFAULT_MODEL, FORMAT  # noqa: F401  (the file's format, the installed model)
-from model.network import NetworkConfig, VirtualPointNet
+from model.model_file import DEFAULT_MODEL, FORMAT, header_of  # noqa: F401  (DEFAULT_MODEL: the installed model)
+from model.network import VirtualPointNet
 from model.refinement import MIRROR_COLUMNS, RefinementHead
 from model.unprojection import UNPROJECTION_RULES
 from model.vote import INTENSITY_FEATURES, VOTE_FEATURES, VoteHead
@@ -135,14 +135,15 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
         raise ScanInputError(f"{path} is not a readable vpr model file ({type(error).__name__})") from error
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ScanInputError(f"{path} is not a vpr model file (expected format {FORMAT})")
-    network = VirtualPointNet(NetworkConfig(**payload["network_config"]))
+    header = header_of(payload)
+    network = VirtualPointNet(header.network)
     network.load_state_dict(payload["network"])
     refinement = _refinement_head(path, payload["refinement"])
     refinement_intensity = _refinement_head(path, payload.get("refinement_intensity"))
     vote = _vote_head(path, payload.get("vote"), VOTE_FEATURES, "vote head")
     vote_intensity = _vote_head(path, payload.get("vote_intensity"), VOTE_FEATURES + INTENSITY_FEATURES,
                                 "intensity vote")
-    return ModelBundle(name=payload["name"], pipeline=PipelineConfig(**payload["pipeline"]),
+    return ModelBundle(name=header.name, pipeline=header.pipeline,
                        network=network, refinement=refinement, metadata=payload.get("metadata", {}),
                        sha256=file_sha256(path), vote=vote, vote_intensity=vote_intensity,
                        refinement_intensity=refinement_intensity).eval()

@@ -62,6 +62,14 @@ class _SettingsUnpickler(pickle.Unpickler):
         return None
 
 
+def header_of(payload: dict) -> ModelHeader:
+    """The settings of a vpr payload (torch.load's, or the tensor-free one read_header unpickles)."""
+    return ModelHeader(
+        name=str(payload["name"]), pipeline=PipelineConfig(**payload["pipeline"]),
+        network=NetworkConfig(**payload["network_config"]),
+        reads_intensity=payload.get("vote_intensity") is not None or payload.get("refinement_intensity") is not None)
+
+
 def read_header(path: Path) -> ModelHeader | None:
     """The settings of the model file at `path`, or None where it cannot be read so (not a file,
     not a torch archive, not a vpr payload): load_bundle then says what is wrong with it."""
@@ -74,11 +82,7 @@ def read_header(path: Path) -> ModelHeader | None:
                 payload = _SettingsUnpickler(handle).load()
         if not isinstance(payload, dict) or payload.get("format") != FORMAT:
             return None
-        return ModelHeader(
-            name=str(payload["name"]), pipeline=PipelineConfig(**payload["pipeline"]),
-            network=NetworkConfig(**payload["network_config"]),
-            reads_intensity=payload.get("vote_intensity") is not None
-            or payload.get("refinement_intensity") is not None)
+        return header_of(payload)
     except (OSError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError, KeyError, TypeError, ValueError,
             AttributeError, IndexError):
         return None
