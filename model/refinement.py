@@ -326,6 +326,13 @@ def network_columns(in_features: int, mirror: int, intensity: bool) -> np.ndarra
     return np.array(list(PROBABILITY_COLUMNS) + list(range(first_cell, in_features)), dtype=np.int64)
 
 
+def intensity_columns(mirror: int) -> np.ndarray:
+    """The positions of the HEAD_INTENSITY_FEATURES columns of a head that reads the intensity and
+    mirror columns of version `mirror` (0: none): after the geometry and mirror columns."""
+    first = GEOMETRY_FEATURES + (MIRROR_COLUMNS[mirror] if mirror else 0)
+    return np.arange(first, first + HEAD_INTENSITY_FEATURES, dtype=np.int64)
+
+
 # GELU: every head through vpr-cpu-v5. ReLU scored the same on validation (docs/RESULTS.md); its
 # speed gain was within this machine's noise (bench/head_cost.py).
 ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU}

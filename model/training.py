@@ -34,7 +34,8 @@ from model.network import NetworkConfig, VirtualPointNet
 from model.prepare import PreparedMap, batch_csr, prepare
 from model.progress import Progress
 from model.ray_paths import PathKeys
-from model.refinement import MIRROR_VERSION, MirrorGeometry, RefinementHead, network_columns, point_features
+from model.refinement import (MIRROR_VERSION, MirrorGeometry, RefinementHead, intensity_columns, network_columns,
+                              point_features)
 from model.vote import IntensityTables
 from model.unprojection import (
     UNPROJECTION_RULES, cell_labels_from_points, sorted_point_layers, unproject_nearest_sampled)
@@ -74,6 +75,10 @@ class TrainConfig(BaseModel):
     # then keeps its false positives on scans unlike its training (docs/RESULTS.md, vpr-cpu-v22);
     # with the evidence sometimes wrong the head must also read the geometry.
     refine_evidence_dropout: float = Field(0.0, ge=0.0, le=1.0)
+    # The same for an intensity head's intensity columns (model.refinement.intensity_columns),
+    # drawn apart from the network's: where a scan's intensity follows no model the head learned,
+    # its geometry columns must still decide (docs/RESULTS.md, vpr-cpu-v29).
+    refine_intensity_dropout: float = Field(0.0, ge=0.0, le=1.0)
     vote_steps: int = 4000                # the neighbourhood vote's (model/vote.py), when it is trained
 
     @property
@@ -475,7 +480,9 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
                           activation=config.refine_activation, intensity=intensity)
     return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
                     record=record, head=head, evidence_dropout=config.refine_evidence_dropout,
-                    evidence_columns=network_columns(feats.shape[1], config.refine_mirror, intensity))
+                    evidence_columns=network_columns(feats.shape[1], config.refine_mirror, intensity),
+                    intensity_dropout=config.refine_intensity_dropout if intensity else 0.0,
+                    intensity_columns=intensity_columns(config.refine_mirror) if intensity else None)
 
 
 def swap_evidence(batch_feats: torch.Tensor, feats: torch.Tensor, columns: np.ndarray, share: float,
@@ -496,13 +503,17 @@ def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int,
              record: Callable[[dict], None] | None = None, activation: str = "gelu",
              mirror: int = MIRROR_VERSION, head: torch.nn.Module | None = None,
              stage: str = "refine", evidence_dropout: float = 0.0,
-             evidence_columns: np.ndarray | None = None) -> torch.nn.Module:
+             evidence_columns: np.ndarray | None = None, intensity_dropout: float = 0.0,
+             intensity_columns: np.ndarray | None = None) -> torch.nn.Module:
     """A head trained on `refinement_data`'s features and (label, weight) rows, batches drawn by `rng`:
     a new RefinementHead, or the untrained `head` given (the vote's, model/vote_training.py). With
     `evidence_dropout`, that share of each batch's rows gets the `evidence_columns` of other rows
-    (TrainConfig.refine_evidence_dropout)."""
+    (TrainConfig.refine_evidence_dropout); with `intensity_dropout` likewise the
+    `intensity_columns`, the rows drawn apart (TrainConfig.refine_intensity_dropout)."""
     if evidence_dropout > 0 and evidence_columns is None:
         raise ValueError("evidence_dropout needs the evidence_columns to swap")
+    if intensity_dropout > 0 and intensity_columns is None:
+        raise ValueError("intensity_dropout needs the intensity_columns to swap")
     if progress is not None:
         progress.start(stage, steps)
     if head is None:
@@ -517,6 +528,8 @@ def fit_head(feats: torch.Tensor, target: torch.Tensor, hidden: int, steps: int,
         batch_feats = feats[idx]
         if evidence_dropout > 0:
             batch_feats = swap_evidence(batch_feats, feats, evidence_columns, evidence_dropout, rng)
+        if intensity_dropout > 0:
+            batch_feats = swap_evidence(batch_feats, feats, intensity_columns, intensity_dropout, rng)
         logits = head(batch_feats)
         loss = torch.nn.functional.binary_cross_entropy_with_logits(
             logits, target[idx, 0], weight=target[idx, 1] / mean_weight)

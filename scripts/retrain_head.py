@@ -36,10 +36,15 @@ def main() -> None:
     parser.add_argument("--evidence-dropout", type=float, default=0.0, metavar="SHARE",
                         help="the share of training rows whose network columns are swapped for another row's "
                              "(TrainConfig.refine_evidence_dropout; 0: none)")
+    parser.add_argument("--intensity-dropout", type=float, default=0.0, metavar="SHARE",
+                        help="with --intensity, the share of training rows whose intensity columns are swapped "
+                             "for another row's (TrainConfig.refine_intensity_dropout; 0: none)")
     parser.add_argument("--intensity", action="store_true",
                         help="train the model's refinement head for scans with intensity instead, keep the rest "
                              "(then retrain its intensity vote on this head: scripts/train_vote.py --intensity)")
     args = parser.parse_args()
+    if args.intensity_dropout and not args.intensity:
+        parser.error("--intensity-dropout is for an intensity head: add --intensity")
     set_cpu_threads()
     started = time.perf_counter()
     base = load_bundle(args.model)
@@ -47,7 +52,8 @@ def main() -> None:
     config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps,
                             "refine_hidden": args.hidden, "refine_activation": args.activation,
                             "refine_mirror": args.mirror_version,
-                            "refine_evidence_dropout": args.evidence_dropout})
+                            "refine_evidence_dropout": args.evidence_dropout,
+                            "refine_intensity_dropout": args.intensity_dropout})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
@@ -56,7 +62,8 @@ def main() -> None:
         base.name, base.refinement_intensity = args.name, head.eval()
         base.metadata["refinement_intensity"] = {
             "network_of": origin, "refine_scans": [p.stem for p in refine], "refine_steps": args.steps,
-            "hidden": args.hidden, "seconds": time.perf_counter() - started}
+            "hidden": args.hidden, "evidence_dropout": args.evidence_dropout,
+            "intensity_dropout": args.intensity_dropout, "seconds": time.perf_counter() - started}
         print(args.output, save_bundle(base, args.output))
         return
     bundle = base

@@ -150,3 +150,35 @@ def test_swap_evidence_gives_the_share_of_rows_other_rows_network_columns_and_ke
     donor_rows = (swapped[moved][:, 1] - 1) / 5
     np.testing.assert_array_equal(((swapped[moved][:, 3] - 3) / 5).numpy(), donor_rows.numpy())
     assert torch.equal(swap_evidence(batch.clone(), feats, columns, 0.0, np.random.default_rng(0)), batch)
+
+
+@pytest.mark.parametrize("mirror_version", [0, 3])
+def test_intensity_columns_are_exactly_the_block_an_intensity_head_reads_more(mirror_version):
+    """The head's intensity dropout swaps these columns, one donor row for the whole block: taken
+    out, the rest is what a head without intensity reads; and what changes with the scan's
+    intensity lies within them."""
+    from model.intensity import sorted_rank
+    from model.refinement import HEAD_INTENSITY_FEATURES, intensity_columns
+    from model.vote import IntensityTables
+    points, _ = room_with_a_window_view()
+    prepared = prepare(points, PIPELINE, [0])
+    layer_map = prepared.layer_map
+    layers = sorted_point_layers(layer_map, np.arange(0, len(layer_map.order), 7))
+    mirror = MirrorGeometry.of(prepared, mirror_version) if mirror_version else None
+    draw = np.random.default_rng(2)
+    prob = draw.random(layer_map.ranges.shape).astype(np.float32)
+    cells = draw.standard_normal((1, *layer_map.ranges.shape[1:], 6)).astype(np.float32)
+
+    def features(seed):
+        brightness = None
+        if seed is not None:
+            rank = sorted_rank(prepared, np.random.default_rng(seed).random(len(points)).astype(np.float32))
+            brightness = IntensityTables.of(prepared, rank)
+        return point_features(layer_map, layers, prob, cells, mirror=mirror, brightness=brightness)
+
+    first, second, without = features(3), features(4), features(None)
+    columns = intensity_columns(mirror_version)
+    assert len(columns) == HEAD_INTENSITY_FEATURES
+    np.testing.assert_array_equal(np.delete(first, columns, axis=1), without)
+    changed = np.flatnonzero((first != second).any(axis=0))
+    assert len(changed) >= 3 and np.isin(changed, columns).all()

@@ -367,31 +367,34 @@ def test_set_map_size_writes_the_same_weights_at_another_erp_size_and_refuses_on
     assert not (tmp_path / "copy.pt").exists()
 
 
-def test_a_head_trained_with_evidence_dropout_reads_the_geometry_where_the_network_is_wrong():
-    """Column 0 plays the network (always right on the head's rows), column 1 the geometry (right
-    most of the time). Where the two disagree (a network's false positive on a scan unlike its
-    training), a head trained with 60 % of the rows' column 0 swapped sides with the geometry;
-    one trained without dropout does not: it has never seen the network wrong."""
+@pytest.mark.parametrize("columns_of", ["evidence", "intensity"])
+def test_a_head_trained_with_evidence_dropout_reads_the_geometry_where_the_network_is_wrong(columns_of):
+    """Column 0 plays the network or the intensity (always right on the head's rows), column 1 the
+    geometry (right most of the time). Where the two disagree (a network's false positive on a scan
+    unlike its training, an intensity no layout had), a head trained with 60 % of the rows' column 0
+    swapped sides with the geometry; one trained without dropout does not: it has never seen column
+    0 wrong. The network's columns and an intensity head's intensity columns are swapped alike."""
     from model.training import fit_head
     rng = np.random.default_rng(0)
     label = rng.integers(0, 2, 20000).astype(np.float32)
     geometry = label + rng.normal(0, 0.35, label.size)
     feats = torch.from_numpy(np.column_stack([label, geometry]).astype(np.float32))
     target = torch.from_numpy(np.column_stack([label, np.ones_like(label)]).astype(np.float32))
-    disagree = torch.tensor([[1.0, -0.2], [0.0, 1.2]])   # the network says the opposite of the geometry
+    disagree = torch.tensor([[1.0, -0.2], [0.0, 1.2]])   # column 0 says the opposite of the geometry
 
     def belief_in_the_geometry(dropout):
         torch.manual_seed(0)
+        swap = {f"{columns_of}_dropout": dropout, f"{columns_of}_columns": np.array([0])}
         head = fit_head(feats, target, hidden=8, steps=300, rng=np.random.default_rng(1), log=lambda line: None,
-                        evidence_dropout=dropout, evidence_columns=np.array([0]))
+                        **swap)
         with torch.no_grad():
             virtual = torch.sigmoid(head(disagree))
         return float(1 - virtual[0] + virtual[1]) / 2    # the mean probability of the geometry's answer
 
     without, with_dropout = belief_in_the_geometry(0.0), belief_in_the_geometry(0.6)
     assert with_dropout > 0.8 and with_dropout > without + 0.1
-    with pytest.raises(ValueError, match="evidence_columns"):
-        fit_head(feats, target, hidden=8, steps=1, rng=rng, evidence_dropout=0.5)
+    with pytest.raises(ValueError, match=f"{columns_of}_columns"):
+        fit_head(feats, target, hidden=8, steps=1, rng=rng, **{f"{columns_of}_dropout": 0.5})
 
 
 def test_select_default_rule_with_an_output_writes_the_candidate_there_and_leaves_the_default_alone(tmp_path):
