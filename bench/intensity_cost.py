@@ -1,15 +1,17 @@
 """What reading the intensity costs: `clean_points` on one ray-traced street scan with its
-intensity (the intensity vote) and without (the geometry vote), the installed model.
+intensity (the intensity vote) and without (the geometry vote), the installed model or those given.
 
-    .venv/bin/python -m bench.intensity_cost [--seed 4242] [--repeats 3]
+    .venv/bin/python -m bench.intensity_cost [--seed 4242] [--repeats 3] [--model FILE ...]
 
-Prints the median seconds of each stage over the repeats, after one warm-up run of each.
+Prints the median seconds of each stage over the repeats, after one warm-up run of each; with
+several models, each model's runs in turn, round after round (the machine's speed drifts).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,24 +24,33 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seed", type=int, default=4242)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--model", type=Path, nargs="+", help="model files (default: the installed one)")
     args = parser.parse_args()
     set_cpu_threads()
-    bundle = load_bundle()
+    bundles = [load_bundle(path) for path in args.model] if args.model else [load_bundle()]
     scan = generate_scan("street", args.seed, ScannerParams(step_deg=0.15), randomize_scanner=False)
     points = scan.points.astype(np.float64)
     runs = {"with intensity": scan.intensity, "geometry alone": None}
-    figures = {}
-    for name, intensity in runs.items():
-        clean_points(points, bundle, intensity=intensity)          # warm-up
-        seconds = []
-        for _ in range(args.repeats):
-            started = time.perf_counter()
-            result = clean_points(points, bundle, intensity=intensity)
-            seconds.append({**result.seconds, "total": time.perf_counter() - started})
-        figures[name] = {stage: float(np.median([s[stage] for s in seconds])) for stage in seconds[0]}
-        figures[name]["intensity_used"] = result.intensity_used
-    print(json.dumps({"model": bundle.name, "points": len(points), "repeats": args.repeats, "median_seconds": figures},
-                     indent=1))
+    for bundle in bundles:
+        for intensity in runs.values():
+            clean_points(points, bundle, intensity=intensity)          # warm-up
+    seconds = {(b, name): [] for b in range(len(bundles)) for name in runs}
+    for _ in range(args.repeats):
+        for b, bundle in enumerate(bundles):
+            for name, intensity in runs.items():
+                started = time.perf_counter()
+                result = clean_points(points, bundle, intensity=intensity)
+                seconds[b, name].append({**result.seconds, "total": time.perf_counter() - started,
+                                         "intensity_used": result.intensity_used})
+    for b, bundle in enumerate(bundles):
+        figures = {}
+        for name in runs:
+            runs_of = seconds[b, name]
+            figures[name] = {stage: float(np.median([s[stage] for s in runs_of])) for stage in runs_of[0]
+                             if stage != "intensity_used"}
+            figures[name]["intensity_used"] = runs_of[-1]["intensity_used"]
+        print(json.dumps({"model": bundle.name, "points": len(points), "repeats": args.repeats,
+                          "median_seconds": figures}, indent=1))
 
 
 if __name__ == "__main__":
