@@ -210,4 +210,7 @@ $VPR synth -o "$DATA/free_stack_wide" --kinds symmetric,no_reflector --count 4 -
 [ -f "$RUNS/cpu_v31.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_v31_head.pt" \
     -o "$RUNS/cpu_v31.pt" --intensity --name vpr-cpu-v31 --val $VAL9 --scans $STACK10 "$DATA/bare_stack3" \
     "$DATA/bare_stack3_narrow" "$DATA/free_stack" "$DATA/free_stack_wide"
+# Its threshold stays v26's 0.35, the one the validation limit rule chooses (prints the table):
+PYTHONPATH=. .venv/bin/python scripts/select_threshold.py "$RUNS/cpu_v31.pt" --val $VAL9 --reflector-free \
+    "$DATA/bare_val" "$DATA/bare_val_narrow" "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow"
 cp "$RUNS/cpu_v31.pt" model/weights/v31.pt

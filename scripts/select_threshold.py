@@ -1,0 +1,98 @@
+"""Choose a model's threshold by the validation limit rule: the best pooled F1 of the validation
+scans among the thresholds at which no reflector-free validation scan loses more than
+`--max-removed` per cent of its points.
+
+    PYTHONPATH=. .venv/bin/python scripts/select_threshold.py runs/v31.pt \
+        --val data/val data/rr_val data/val_wide data/rr_val_wide data/rooms_val \
+        --reflector-free data/bare_val data/bare_val_narrow data/high_val data/high_val_narrow \
+                         data/high_val2 data/high_val2_narrow [--json runs/v31_threshold.json]
+
+Every scan is scored as `vpr clean` scores it (its intensity read where it has one), once; the
+thresholds are then only compared. The rule was fixed before any held-out scan was scored for
+vpr-cpu-v29 to v32 (docs/RESULTS.md, "Intensity dropout for the intensity head"); a scan's limit
+is its own, not its group's pooled share, because a firm sees one scan at a time. It prints the
+table and the choice, and changes no file.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from cli.inputs import labelled_files
+from model.checkpoint import load_bundle
+from model.clean import clean_points, set_cpu_threads
+from model.evaluation import point_metrics
+from model.training import load_labelled, load_labelled_intensity
+
+DEFAULT_THRESHOLDS = (0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
+
+
+def threshold_rows(val: list[tuple[np.ndarray, np.ndarray]], free: list[np.ndarray],
+                   thresholds) -> list[dict]:
+    """Per threshold: the pooled metrics of the `val` (labels, scores) scans and the worst share,
+    in per cent, of a reflector-free scan's points (`free`: each scan's scores) at or above it."""
+    labels = np.concatenate([l for l, _ in val]).astype(bool)
+    scores = np.concatenate([s for _, s in val])
+    rows = []
+    for t in thresholds:
+        worst = max((float(np.mean(s >= t)) * 100 for s in free), default=0.0)
+        rows.append({"threshold": float(t), "worst_free_removed_percent": worst,
+                     **point_metrics(labels, scores >= t)})
+    return rows
+
+
+def choose(rows: list[dict], max_removed: float) -> dict | None:
+    """The row of best F1 among those within the limit, the lower threshold on a tie; None where
+    no threshold keeps every reflector-free scan within it."""
+    allowed = [r for r in rows if r["worst_free_removed_percent"] <= max_removed]
+    if not allowed:
+        return None
+    return max(allowed, key=lambda r: (r["f1"], -r["threshold"]))
+
+
+def scan_scores(bundle, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    points, labels = load_labelled(path)
+    return labels, clean_points(points, bundle, intensity=load_labelled_intensity(path)).scores
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("model", type=Path)
+    parser.add_argument("--val", type=Path, nargs="+", required=True, help="labelled validation scans or directories")
+    parser.add_argument("--reflector-free", type=Path, nargs="+", required=True,
+                        help="validation scans without ghosts, or directories of them")
+    parser.add_argument("--max-removed", type=float, default=0.2, help="per cent of one scan's points (default 0.2)")
+    parser.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
+    parser.add_argument("--json", type=Path, help="write the table and the choice here")
+    args = parser.parse_args()
+    try:
+        val_paths, free_paths = labelled_files(args.val), labelled_files(args.reflector_free)
+    except FileNotFoundError as error:
+        raise SystemExit(str(error))
+    set_cpu_threads()
+    bundle = load_bundle(args.model)
+    val = [scan_scores(bundle, path) for path in val_paths]
+    free = [scan_scores(bundle, path)[1] for path in free_paths]
+    if not val or not free:
+        raise SystemExit("no labelled scans in " + ("--val" if not val else "--reflector-free"))
+    rows = threshold_rows(val, free, sorted(args.thresholds))
+    chosen = choose(rows, args.max_removed)
+    print(f"{bundle.name}: {len(val)} validation scans, {len(free)} reflector-free")
+    for row in rows:
+        mark = "  <- chosen" if row is chosen else ""
+        print(f"  {row['threshold']:.2f}: F1 {row['f1']:.4f} (P {row['precision']:.4f}, R {row['recall']:.4f}), "
+              f"worst reflector-free scan {row['worst_free_removed_percent']:.3f} %{mark}")
+    if chosen is None:
+        print(f"no threshold keeps every reflector-free scan within {args.max_removed} %")
+    if args.json:
+        args.json.write_text(json.dumps({"model": bundle.name, "sha256": bundle.sha256,
+                                         "max_removed_percent": args.max_removed, "rows": rows,
+                                         "chosen": None if chosen is None else chosen["threshold"]}, indent=1))
+    raise SystemExit(0 if chosen is not None else 1)
+
+
+if __name__ == "__main__":
+    main()
