@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cli.evaluate_command import scan_files, station_scores
+from cli.evaluate_command import model_scores_of_file, scan_files
 from cli.inputs import scan_names, validation_group
 from model.evaluation import point_metrics, pr_curve
 
@@ -35,9 +35,6 @@ FREE_LIMIT_PERCENT = 0.2
 def cached_scores(model: Path, set_name: str, paths: list[Path], cache: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Labels and this model's scores of every scan of a set, computed once and kept in `cache`."""
     from model.checkpoint import load_bundle
-    from model.clean import file_intensity
-    from model.scan_io import read_scan
-    from model.scan_io.origin import sidecar_origin
 
     files = scan_files(paths)
     where = cache / model.stem / set_name
@@ -48,12 +45,10 @@ def cached_scores(model: Path, set_name: str, paths: list[Path], cache: Path) ->
         if not score_file.exists():
             if bundle is None:
                 bundle = load_bundle(model).eval()
-            scan = read_scan(path)
-            scan_labels, by_method, _ = station_scores(scan, ["model"], bundle, sidecar_origin(path),
-                                                       file_intensity(scan, bundle))
+            scan_labels, scan_scores = model_scores_of_file(path, bundle)
             where.mkdir(parents=True, exist_ok=True)
             np.save(label_file, scan_labels.astype(np.uint8))
-            np.save(score_file, by_method["model"].astype(np.float32))
+            np.save(score_file, scan_scores.astype(np.float32))
         labels.append(np.load(label_file).astype(bool))
         scores.append(np.load(score_file))
     return labels, scores

@@ -35,22 +35,24 @@ def main() -> None:
         for intensity in runs.values():
             clean_points(points, bundle, intensity=intensity)          # warm-up
     seconds = {(b, name): [] for b in range(len(bundles)) for name in runs}
+    intensity_used = {}
     for _ in range(args.repeats):
         for b, bundle in enumerate(bundles):
             for name, intensity in runs.items():
                 started = time.perf_counter()
                 result = clean_points(points, bundle, intensity=intensity)
-                seconds[b, name].append({**result.seconds, "total": time.perf_counter() - started,
-                                         "intensity_used": result.intensity_used})
+                seconds[b, name].append({**result.seconds, "total": time.perf_counter() - started})
+                intensity_used[b, name] = result.intensity_used
     for b, bundle in enumerate(bundles):
-        figures = {}
-        for name in runs:
-            runs_of = seconds[b, name]
-            figures[name] = {stage: float(np.median([s[stage] for s in runs_of])) for stage in runs_of[0]
-                             if stage != "intensity_used"}
-            figures[name]["intensity_used"] = runs_of[-1]["intensity_used"]
+        figures = {name: {**median_stages(seconds[b, name]), "intensity_used": intensity_used[b, name]}
+                   for name in runs}
         print(json.dumps({"model": bundle.name, "points": len(points), "repeats": args.repeats,
                           "median_seconds": figures}, indent=1))
+
+
+def median_stages(runs: list[dict]) -> dict:
+    """Each stage's median seconds over runs of `clean_points` (their seconds and total)."""
+    return {stage: float(np.median([run[stage] for run in runs])) for stage in runs[0]}
 
 
 if __name__ == "__main__":

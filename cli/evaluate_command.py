@@ -77,6 +77,21 @@ def station_scores(scan, methods: list[str], bundle, origin=None,
     return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}, warnings
 
 
+def model_scores_of_file(path: Path, bundle) -> tuple[np.ndarray, np.ndarray]:
+    """A labelled file's labels and the model's scores of them, as `vpr evaluate --method model`
+    gives them with no --origin: the file read once, its SCAN.origin and its intensity used."""
+    from model.clean import file_intensity
+    from model.scan_io import read_scan
+    from model.scan_io.origin import sidecar_origin
+    from model.scan_io.scan import missing_labels_message
+
+    scan = read_scan(path)
+    if scan.labels is None:
+        raise ScanInputError(missing_labels_message(path.name, scan, "evaluate against"))
+    labels, by_method, _ = station_scores(scan, ["model"], bundle, sidecar_origin(path), file_intensity(scan, bundle))
+    return labels, by_method["model"]
+
+
 def run(args: argparse.Namespace) -> int:
     from model.clean import file_intensity
     from model.evaluation import plot_pr_curves, point_metrics, pr_curve

@@ -322,15 +322,20 @@ def network_columns(in_features: int, mirror: int, intensity: bool) -> np.ndarra
     """The positions, among a head's `in_features` input columns, of what the network gives (its
     cell probabilities and its cell features), for a head reading mirror columns of version
     `mirror` (0: none) and, with `intensity`, the intensity columns; the rest is geometry."""
-    first_cell = GEOMETRY_FEATURES + (MIRROR_COLUMNS[mirror] if mirror else 0) + (HEAD_INTENSITY_FEATURES if intensity else 0)
+    first_cell = _first_intensity_column(mirror) + (HEAD_INTENSITY_FEATURES if intensity else 0)
     return np.array(list(PROBABILITY_COLUMNS) + list(range(first_cell, in_features)), dtype=np.int64)
 
 
 def intensity_columns(mirror: int) -> np.ndarray:
     """The positions of the HEAD_INTENSITY_FEATURES columns of a head that reads the intensity and
     mirror columns of version `mirror` (0: none): after the geometry and mirror columns."""
-    first = GEOMETRY_FEATURES + (MIRROR_COLUMNS[mirror] if mirror else 0)
+    first = _first_intensity_column(mirror)
     return np.arange(first, first + HEAD_INTENSITY_FEATURES, dtype=np.int64)
+
+
+def _first_intensity_column(mirror: int) -> int:
+    """Where the columns after the geometry and the mirror columns (version `mirror`) begin."""
+    return GEOMETRY_FEATURES + (MIRROR_COLUMNS[mirror] if mirror else 0)
 
 
 # GELU: every head through vpr-cpu-v5. ReLU scored the same on validation (docs/RESULTS.md); its

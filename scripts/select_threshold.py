@@ -7,7 +7,7 @@ scans among the thresholds at which no reflector-free validation scan loses more
         --reflector-free data/bare_val data/bare_val_narrow data/high_val data/high_val_narrow \
                          data/high_val2 data/high_val2_narrow [--json runs/v31_threshold.json]
 
-Every scan is scored as `vpr clean` scores it (its intensity read where it has one), once; the
+Every scan is scored as `vpr evaluate` scores it (its intensity read where it has one), once; the
 thresholds are then only compared. The rule was fixed before any held-out scan was scored for
 vpr-cpu-v29 to v32 (docs/RESULTS.md, "Intensity dropout for the intensity head"); a scan's limit
 is its own, not its group's pooled share, because a firm sees one scan at a time. It prints the
@@ -21,11 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from cli.evaluate_command import model_scores_of_file
 from cli.inputs import labelled_files
 from model.checkpoint import load_bundle
-from model.clean import clean_points, set_cpu_threads
+from model.clean import set_cpu_threads
+from model.errors import ScanInputError
 from model.evaluation import point_metrics
-from model.training import load_labelled, load_labelled_intensity
 
 DEFAULT_THRESHOLDS = (0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
 
@@ -53,11 +54,6 @@ def choose(rows: list[dict], max_removed: float) -> dict | None:
     return max(allowed, key=lambda r: (r["f1"], -r["threshold"]))
 
 
-def scan_scores(bundle, path: Path) -> tuple[np.ndarray, np.ndarray]:
-    points, labels = load_labelled(path)
-    return labels, clean_points(points, bundle, intensity=load_labelled_intensity(path)).scores
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("model", type=Path)
@@ -70,12 +66,12 @@ def main() -> None:
     args = parser.parse_args()
     try:
         val_paths, free_paths = labelled_files(args.val), labelled_files(args.reflector_free)
-    except FileNotFoundError as error:
+        set_cpu_threads()
+        bundle = load_bundle(args.model)
+        val = [model_scores_of_file(path, bundle) for path in val_paths]
+        free = [model_scores_of_file(path, bundle)[1] for path in free_paths]
+    except (FileNotFoundError, ScanInputError) as error:
         raise SystemExit(str(error))
-    set_cpu_threads()
-    bundle = load_bundle(args.model)
-    val = [scan_scores(bundle, path) for path in val_paths]
-    free = [scan_scores(bundle, path)[1] for path in free_paths]
     if not val or not free:
         raise SystemExit("no labelled scans in " + ("--val" if not val else "--reflector-free"))
     rows = threshold_rows(val, free, sorted(args.thresholds))
