@@ -33,8 +33,9 @@ GEOMETRY_FEATURES = 14 + 3 * len(NEIGHBOUR_OFFSETS)
 # reflector); the free space is also read at the image's own pixel, not only the 3 x 3 best, and a
 # pixel without a return (sky) counts as free. 3: version 2's, plus for first returns (a mirror's
 # ghosts: a mirror gives no return) an enclosure column and the image columns in the plane of a
-# nearer surface around the pixel (wall_planes).
-MIRROR_COLUMNS = {1: 4, 2: 5, 3: 11}
+# nearer surface around the pixel (wall_planes). 4: version 3's, plus for points behind their
+# first surface how near they lie to the plane of a first surface around their pixel (seen_planes).
+MIRROR_COLUMNS = {1: 4, 2: 5, 3: 11, 4: 13}
 MIRROR_VERSION = 2            # what heads are trained with now
 MIRROR_FEATURES = MIRROR_COLUMNS[MIRROR_VERSION]
 # The columns of point_features that are the network's cell probabilities, by position among the
@@ -52,6 +53,9 @@ MIRROR_MIN_DEPTH = 0.5
 WALL_SEARCH_PIXELS = (2, 4, 8, 16, 32)
 WALL_DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1))
 WALL_MIN_AXES = 2
+# seen_planes: the pixels around a pixel whose first surfaces are read, by distance (pixels) in
+# the eight directions of WALL_DIRECTIONS; a column for the nearest ring, one for all of them.
+SEEN_PLANE_PIXELS = (1, 2, 3)
 
 
 def _clip_gap(gap: np.ndarray, scale: float = 2.0) -> np.ndarray:
@@ -113,7 +117,10 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
     beyond q, the most over the 3 x 3 pixels. Version 2 adds the free space at q's own pixel, and
     counts a pixel without a return, in a row the scanner covered, as seen through to any range.
     Version 3 adds six for first returns, which have no surface in front: an enclosure, and the
-    same five image columns in the plane of a surface around them (wall_planes).
+    same five image columns in the plane of a surface around them (wall_planes). Version 4 adds
+    two for points behind their first surface: their distance to the nearest plane of a first
+    surface around their pixel, over the eight neighbours and over three pixels out, squashed at
+    0.5 m (seen_planes; 0 for first returns, which lie in their own pixel's).
     """
     flat_t_min = layer_map.t_min.reshape(-1)
     depth = layers.range - flat_t_min[layers.pixel]
@@ -133,8 +140,54 @@ def mirror_columns(layer_map: LayerMap, layers: SortedPointLayers, mirror: Mirro
         for column, value in zip(columns, values):   # the first 4 (version 1) or 5 columns
             column[behind] = value
     if mirror.version >= 3:
-        _wall_mirror_columns(layer_map, layers, mirror, depth, columns[MIRROR_COLUMNS[2]:])
+        _wall_mirror_columns(layer_map, layers, mirror, depth, columns[MIRROR_COLUMNS[2]:MIRROR_COLUMNS[3]])
+    if mirror.version >= 4 and behind.size:
+        for column, distance in zip(columns[MIRROR_COLUMNS[3]:], seen_planes(layer_map, layers, mirror, behind)):
+            column[behind] = _clip_gap(distance, 0.5)
     return columns
+
+
+def seen_planes(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGeometry,
+                rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For the points `rows` (indices into `layers`; points behind their pixel's first surface):
+    the distance (m) from each to the nearest plane of a first surface around its
+    pixel, over the eight neighbours, and over SEEN_PLANE_PIXELS in eight directions; inf where
+    none has a return.
+
+    A real surface seen past the edge of a nearer object (a far facade beside a pole, a tree, a
+    column, at grazing angles several surfaces to a pixel) is the first surface of a pixel next
+    to it: it lies in that pixel's plane. A ghost lies behind its reflector, which is what its
+    neighbours see first, so it lies in none of their planes, unless it is the image of a surface
+    square to the reflector (a pavement's image in a storefront lies in the pavement's own
+    plane), which the head weighs with the rest. Reflector-free street scans lost real
+    points of the first kind (docs/RESULTS.md)."""
+    _, h, w = layer_map.ranges.shape
+    pad = max(SEEN_PLANE_PIXELS)
+    # Each pixel's plane as (normal, -offset), float32, in a table padded by `pad` pixels: columns
+    # wrapped around (the scan is a full turn), rows above and below NaN like a pixel without a
+    # return (a zero normal), which np.fmin passes over. One take (several times faster than fancy
+    # indexing) and one dot product a lookup.
+    has_plane = (layer_map.t_min.reshape(-1) > 0) & (np.abs(mirror.normals).sum(axis=1) > 0)
+    planes = np.full((h * w, 4), np.nan, dtype=np.float32)
+    planes[has_plane, :3] = mirror.normals[has_plane]
+    planes[has_plane, 3] = -np.einsum("ij,ij->i", mirror.surface[has_plane], mirror.normals[has_plane])
+    planes = planes.reshape(h, w, 4)
+    planes = np.concatenate([planes[:, -pad:], planes, planes[:, :pad]], axis=1)
+    nan_rows = np.full((pad, w + 2 * pad, 4), np.nan, dtype=np.float32)
+    padded_w = w + 2 * pad
+    table = np.concatenate([nan_rows, planes, nan_rows]).reshape(-1, 4)
+    points = np.ones((rows.size, 4), dtype=np.float32)
+    points[:, :3] = mirror.points[layers.position[rows]]
+    pix = layers.pixel[rows]
+    here = (pix // w + pad) * padded_w + pix % w + pad
+    nearest = np.full(rows.size, np.inf, dtype=np.float32)
+    rings = []
+    for distance in SEEN_PLANE_PIXELS:
+        for du, dv in WALL_DIRECTIONS:
+            gap = np.abs(np.einsum("ij,ij->i", points, table.take(here + (dv * distance * padded_w + du * distance), axis=0)))
+            np.fmin(nearest, gap, out=nearest)
+        rings.append(nearest.copy())
+    return rings[0], rings[-1]
 
 
 def wall_planes(layer_map: LayerMap, mirror: MirrorGeometry) -> tuple[np.ndarray, np.ndarray]:

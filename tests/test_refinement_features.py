@@ -59,6 +59,19 @@ def test_point_features_append_the_mirror_columns_only_when_asked():
     assert np.isfinite(with_mirror).all() and (np.abs(with_mirror[:, plain.shape[1]:]) <= 1).all()
 
 
+def columns_keeping_the_previous_versions(points, version):
+    """The map, its sorted layers and the mirror columns of `version`, checked to begin with the
+    previous version's columns unchanged (a version only adds columns)."""
+    prepared = prepare(points, PIPELINE, [0])
+    layer_map = prepared.layer_map
+    layers = sorted_point_layers(layer_map)
+    columns = mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, version))
+    assert len(columns) == MIRROR_COLUMNS[version]
+    previous = mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, version - 1))
+    np.testing.assert_array_equal(np.stack(columns[:len(previous)]), np.stack(previous))
+    return layer_map, layers, columns
+
+
 def wall_with_a_mirror_and_a_doorway(seed=0):
     """A wall at x = 8 with two holes: a mirror (it gives no return; the ghosts of a box in front
     of it are first returns behind the wall's plane, label 1) and a doorway (real points in the
@@ -81,13 +94,7 @@ def wall_with_a_mirror_and_a_doorway(seed=0):
 
 def test_a_mirror_in_a_wall_gives_its_first_return_ghosts_an_image_in_the_walls_plane():
     points, labels = wall_with_a_mirror_and_a_doorway()
-    prepared = prepare(points, PIPELINE, [0])
-    layer_map = prepared.layer_map
-    layers = sorted_point_layers(layer_map)
-    columns = mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, 3))
-    assert len(columns) == MIRROR_COLUMNS[3]
-    # Version 3 keeps version 2's columns as they are.
-    np.testing.assert_array_equal(np.stack(columns[:5]), np.stack(mirror_columns(layer_map, layers, MirrorGeometry.of(prepared, 2))))
+    layer_map, layers, columns = columns_keeping_the_previous_versions(points, 3)
     enclosure, has, gap_1m, _, free, _ = columns[5:]
     sorted_labels = labels[layer_map.order]
     depth = layers.range - layer_map.t_min.reshape(-1)[layers.pixel]
@@ -182,3 +189,35 @@ def test_intensity_columns_are_exactly_the_block_an_intensity_head_reads_more(mi
     np.testing.assert_array_equal(np.delete(first, columns, axis=1), without)
     changed = np.flatnonzero((first != second).any(axis=0))
     assert len(changed) >= 3 and np.isin(changed, columns).all()
+
+
+def mirror_room_and_a_pole_before_a_far_wall(seed=0):
+    """mirror_room (its ghosts label 1) and, behind the scanner, a thin pole 6 m out before a wall
+    at 20 m: the wall's points in the pole's pixels lie behind their pixel's first surface, like a
+    ghost, but are what the pixels beside the pole see first (label 2; the pole is label 3)."""
+    points, labels = mirror_room(seed=seed, n_box=6000, n_wall=20000)
+    rng = np.random.default_rng(seed)
+    far_wall = np.column_stack([np.full(20000, -20.0), rng.uniform(-10, 10, 20000), rng.uniform(-1.6, 4, 20000)])
+    angle, height = rng.uniform(0, 2 * np.pi, 3000), rng.uniform(-1.6, 3, 3000)
+    pole = np.column_stack([-6 + 0.1 * np.cos(angle), 0.1 * np.sin(angle), height])
+    pole = pole[pole[:, 0] > -6]   # the half facing the scanner
+    return (np.concatenate([points, far_wall, pole]),
+            np.concatenate([labels, np.full(len(far_wall), 2), np.full(len(pole), 3)]).astype(np.uint8))
+
+
+def test_a_surface_seen_past_a_pole_lies_in_its_neighbours_plane_and_a_ghost_in_none():
+    points, labels = mirror_room_and_a_pole_before_a_far_wall()
+    layer_map, layers, columns = columns_keeping_the_previous_versions(points, 4)
+    near, wide = columns[11:]
+    sorted_labels = labels[layer_map.order]
+    behind = layers.range - layer_map.t_min.reshape(-1)[layers.pixel] > 0.5
+    past_the_pole, ghost = behind & (sorted_labels == 2), behind & (sorted_labels == 1)
+    assert past_the_pole.sum() > 500 and ghost.sum() > 0.8 * (sorted_labels == 1).sum()
+    # The far wall behind the pole is what the pixels beside it see first: in their plane.
+    assert np.mean(near[past_the_pole] < np.tanh(0.1 / 0.5)) > 0.9
+    # The ghosts lie behind the mirror wall, which is all their neighbours see: in no plane near,
+    # and farther out (three pixels) mostly in none either.
+    assert np.median(near[ghost]) > np.tanh(1.0 / 0.5) and np.median(wide[ghost]) > np.tanh(1.0 / 0.5)
+    # Wider never finds a farther plane than nearer; first returns lie in their own pixel's plane.
+    assert (wide <= near).all()
+    assert (near[~behind] == 0).all() and (wide[~behind] == 0).all()
