@@ -11,8 +11,8 @@
 # heads anew: vpr-cpu-v13. Then stage 9 with bare rooms, with and without reflectors, and its heads
 # anew: vpr-cpu-v14, model/weights/v14.pt beside the default (the default before v26). Then stage
 # 10: v13's network twice as wide, trained on stage 9's scans and high halls, and its heads anew:
-# vpr-cpu-v26, the default. Then stage 11, an intensity head and its intensity vote on v26:
-# vpr-cpu-v31, model/weights/v31.pt beside the default. About 10 h on 2 CPU cores.
+# vpr-cpu-v26 (the default before v31). Then stage 11, an intensity head and its intensity vote on
+# v26: vpr-cpu-v31, the default. About 10 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -198,13 +198,13 @@ heads_anew v26 "$RUNS/net_v26_kept.pt" "$REFINE10" "$VAL9" "$STACK10" "--evidenc
 cp "$RUNS/cpu_v14.pt" model/weights/v14.pt   # heads_anew installed each model in turn; v26's is the last
 # Stage 11: an intensity head on v26's network (v26's 420 head scans; evidence dropout 0.5 and
 # intensity dropout 0.25) and the intensity vote anew on it, with 24 more reflector-free vote scans:
-# vpr-cpu-v31, beside the default as model/weights/v31.pt (docs/RESULTS.md, "Intensity dropout for
-# the intensity head").
+# vpr-cpu-v31, the default (docs/RESULTS.md, "Intensity dropout for the intensity head", and
+# "vpr-cpu-v31 becomes the default").
 $VPR synth -o "$DATA/bare_stack3" --kinds bare_room --count 8 --seed 280 --wide-elevation
 $VPR synth -o "$DATA/bare_stack3_narrow" --kinds bare_room --count 4 --seed 290
 $VPR synth -o "$DATA/free_stack" --kinds symmetric,no_reflector --count 4 --seed 600
 $VPR synth -o "$DATA/free_stack_wide" --kinds symmetric,no_reflector --count 4 --seed 610 --wide-elevation
-[ -f "$RUNS/cpu_v31_head.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py model/weights/default.pt \
+[ -f "$RUNS/cpu_v31_head.pt" ] || PYTHONPATH=. .venv/bin/python scripts/retrain_head.py "$RUNS/cpu_v26.pt" \
     -o "$RUNS/cpu_v31_head.pt" --name vpr-cpu-v31 --refine $REFINE10 --val $VAL9 --steps 36000 --hidden 64 \
     --evidence-dropout 0.5 --intensity-dropout 0.25 --mirror-version 3 --intensity
 [ -f "$RUNS/cpu_v31.pt" ] || PYTHONPATH=. .venv/bin/python scripts/train_vote.py "$RUNS/cpu_v31_head.pt" \
@@ -213,4 +213,4 @@ $VPR synth -o "$DATA/free_stack_wide" --kinds symmetric,no_reflector --count 4 -
 # Its threshold stays v26's 0.35, the one the validation limit rule chooses (prints the table):
 PYTHONPATH=. .venv/bin/python scripts/select_threshold.py "$RUNS/cpu_v31.pt" --val $VAL9 --reflector-free \
     "$DATA/bare_val" "$DATA/bare_val_narrow" "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow"
-cp "$RUNS/cpu_v31.pt" model/weights/v31.pt
+cp "$RUNS/cpu_v31.pt" model/weights/default.pt

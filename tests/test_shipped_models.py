@@ -12,8 +12,7 @@ from model.synth import ScannerParams, generate_scan
 WEIGHTS = Path(__file__).resolve().parent.parent / "model" / "weights"
 
 
-@pytest.mark.parametrize("name, rule", [("default.pt", "voted"), ("v31.pt", "voted"), ("v14.pt", "voted"),
-                                        ("v6.pt", "refined")])
+@pytest.mark.parametrize("name, rule", [("default.pt", "voted"), ("v14.pt", "voted"), ("v6.pt", "refined")])
 def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else(name, rule):
     bundle = load_bundle(WEIGHTS / name)
     assert bundle.pipeline.unprojection == rule and 0.3 <= bundle.pipeline.threshold <= 0.9
@@ -24,13 +23,12 @@ def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else
     assert np.mean(result.labels[scan.labels == 0]) <= 0.03
 
 
-@pytest.mark.parametrize("name", ["default.pt", "v31.pt"])
 @pytest.mark.parametrize("use_intensity", [True, False])
-def test_the_default_model_reads_the_scans_intensity_and_does_its_job_with_it_or_without(use_intensity, name):
-    """v31.pt also reads it with its head (an intensity head beside the geometry head)."""
-    bundle = load_bundle(WEIGHTS / name)
-    assert bundle.vote_intensity is not None
-    assert (bundle.refinement_intensity is not None) == (name == "v31.pt")
+def test_the_default_model_reads_the_scans_intensity_and_does_its_job_with_it_or_without(use_intensity):
+    """With its intensity vote, and with its second head (vpr-cpu-v31: an intensity head beside
+    the geometry head)."""
+    bundle = load_bundle(WEIGHTS / "default.pt")
+    assert bundle.vote_intensity is not None and bundle.refinement_intensity is not None
     scan = generate_scan("street", 7001, ScannerParams(step_deg=0.4), randomize_scanner=False)
     result = clean_points(scan.points, bundle, intensity=scan.intensity if use_intensity else None)
     assert result.intensity_used == use_intensity
