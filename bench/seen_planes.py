@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("model", type=Path)
     parser.add_argument("files", type=Path, nargs="+", help="labelled scans")
     args = parser.parse_args()
-    from cli.evaluate_command import model_scores_of_file
+    from cli.evaluate_command import model_scores_of_scan
     from model.checkpoint import load_bundle
     from model.clean import set_cpu_threads
     from model.prepare import prepare
@@ -51,8 +51,9 @@ def main() -> None:
     print("| scan | group | points behind | in a neighbour's plane | within 3 pixels | in its own pixel's plane | image has a return |")
     print("|---|---|---|---|---|---|---|")
     for path in args.files:
-        labels, scores = model_scores_of_file(path, bundle)
-        points = read_scan(path).points.astype(np.float64) - np.asarray(sidecar_origin(path) or (0.0, 0.0, 0.0))
+        scan = read_scan(path)
+        labels, scores = model_scores_of_scan(path, scan, bundle)
+        points = scan.points.astype(np.float64) - np.asarray(sidecar_origin(path) or (0.0, 0.0, 0.0))
         prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
         layer_map = prepared.layer_map
         layers = sorted_point_layers(layer_map)

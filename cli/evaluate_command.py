@@ -80,12 +80,18 @@ def station_scores(scan, methods: list[str], bundle, origin=None,
 def model_scores_of_file(path: Path, bundle) -> tuple[np.ndarray, np.ndarray]:
     """A labelled file's labels and the model's scores of them, as `vpr evaluate --method model`
     gives them with no --origin: the file read once, its SCAN.origin and its intensity used."""
-    from model.clean import file_intensity
     from model.scan_io import read_scan
+
+    return model_scores_of_scan(path, read_scan(path), bundle)
+
+
+def model_scores_of_scan(path: Path, scan, bundle) -> tuple[np.ndarray, np.ndarray]:
+    """model_scores_of_file for a scan already read from `path` (benches that need its points too
+    read the file once)."""
+    from model.clean import file_intensity
     from model.scan_io.origin import sidecar_origin
     from model.scan_io.scan import missing_labels_message
 
-    scan = read_scan(path)
     if scan.labels is None:
         raise ScanInputError(missing_labels_message(path.name, scan, "evaluate against"))
     labels, by_method, _ = station_scores(scan, ["model"], bundle, sidecar_origin(path), file_intensity(scan, bundle))

@@ -173,8 +173,8 @@ def seen_planes(layer_map: LayerMap, layers: SortedPointLayers, mirror: MirrorGe
     planes[has_plane, 3] = -np.einsum("ij,ij->i", mirror.surface[has_plane], mirror.normals[has_plane])
     planes = planes.reshape(h, w, 4)
     planes = np.concatenate([planes[:, -pad:], planes, planes[:, :pad]], axis=1)
-    nan_rows = np.full((pad, w + 2 * pad, 4), np.nan, dtype=np.float32)
     padded_w = w + 2 * pad
+    nan_rows = np.full((pad, padded_w, 4), np.nan, dtype=np.float32)
     table = np.concatenate([nan_rows, planes, nan_rows]).reshape(-1, 4)
     points = np.ones((rows.size, 4), dtype=np.float32)
     points[:, :3] = mirror.points[layers.position[rows]]
