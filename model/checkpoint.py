@@ -152,7 +152,8 @@ def load_bundle(path: Path | None = None) -> ModelBundle:
 def _refinement_payload(head: RefinementHead | None) -> dict | None:
     return None if head is None else {
         "in_features": head.in_features, "mirror": head.mirror, "hidden": head.hidden,
-        "activation": head.activation, "intensity": head.intensity, "state": head.state_dict()}
+        "activation": head.activation, "intensity": head.intensity, "min_range_m": head.min_range_m,
+        "state": head.state_dict()}
 
 
 def _refinement_head(path: Path, saved: dict | None) -> RefinementHead | None:
@@ -164,7 +165,8 @@ def _refinement_head(path: Path, saved: dict | None) -> RefinementHead | None:
                              f"this vpr does not know (it knows {sorted(MIRROR_COLUMNS)}); update vpr")
     head = RefinementHead(saved["in_features"], mirror=mirror,
                           hidden=saved.get("hidden", 48),   # 48 before it was kept
-                          activation=saved.get("activation", "gelu"), intensity=saved.get("intensity", False))
+                          activation=saved.get("activation", "gelu"), intensity=saved.get("intensity", False),
+                          min_range_m=saved.get("min_range_m", 0.0))   # 0 before it was kept
     head.load_state_dict(saved["state"])
     return head
 

@@ -158,7 +158,7 @@ def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.n
     def score_chunk(start: int) -> None:
         positions = candidates[start:start + REFINE_CHUNK]
         feats = point_features(layer_map, sorted_point_layers(layer_map, positions), prob, cell_feats, tables,
-                               mirror, brightness)
+                               mirror, brightness, head.min_range_m)
         with torch.inference_mode():
             sorted_scores[positions] = torch.sigmoid(head(torch.from_numpy(feats))).numpy()
 

@@ -300,7 +300,8 @@ def _image_values(layer_map: LayerMap, mirror: MirrorGeometry, image: np.ndarray
 
 def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndarray,
                    cell_features: np.ndarray | None = None, tables: MapTables | None = None,
-                   mirror: MirrorGeometry | None = None, brightness=None) -> np.ndarray:
+                   mirror: MirrorGeometry | None = None, brightness=None,
+                   min_range_m: float = 0.0) -> np.ndarray:
     """(M, GEOMETRY_FEATURES [+ MIRROR_FEATURES] [+ HEAD_INTENSITY_FEATURES] + C) float32 features
     for the kept points, in the map's sorted order (a transposed view of a feature-major array).
 
@@ -308,7 +309,8 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     group: a point reads the token of its nearest sampled layer), or None; `tables` the map's
     MapTables (computed here when not given); `mirror` the map's MirrorGeometry, for heads that
     read `mirror_columns` (None: heads trained before them); `brightness` the map's
-    model.vote.IntensityTables, for a head that reads the intensity (its `head_columns`).
+    model.vote.IntensityTables, for a head that reads the intensity (its `head_columns`);
+    `min_range_m` the head's floor under the range column (RefinementHead.min_range_m).
     """
     tables = tables or MapTables.of(prob)
     num_layers, h, w = prob.shape
@@ -328,7 +330,7 @@ def point_features(layer_map: LayerMap, layers: SortedPointLayers, prob: np.ndar
     has_above = (layers.above < num_layers).astype(np.float32)
 
     columns = [
-        rng * np.float32(1 / 50.0),
+        np.maximum(rng, np.float32(min_range_m)) * np.float32(1 / 50.0),
         _clip_gap(rng - t_min, 10.0),
         _clip_gap(t_max - rng, 10.0),
         np.log1p(layer_map.count.reshape(-1)[pix], dtype=np.float32) * np.float32(1 / 3.0),
@@ -400,7 +402,7 @@ class RefinementHead(nn.Module):
     """A small MLP over `point_features`: per-point logit of being virtual."""
 
     def __init__(self, in_features: int, hidden: int = 48, mirror: int = 0, activation: str = "gelu",
-                 intensity: bool = False):
+                 intensity: bool = False, min_range_m: float = 0.0):
         super().__init__()
         self.intensity = bool(intensity)    # reads HEAD_INTENSITY_FEATURES after the mirror columns
         if activation not in ACTIVATIONS:
@@ -409,6 +411,11 @@ class RefinementHead(nn.Module):
         # The version of mirror_columns it reads (MIRROR_COLUMNS), 0 for none (heads before
         # vpr-cpu-v4). Files of v4 saved True, which is version 1.
         self.mirror = int(mirror)
+        # A floor (m) under the range it reads, 0 for none (every head before vpr-cpu-v37). Heads
+        # were trained on few points nearer than 2 m, and they took for ghosts a wall 0.3 m beside
+        # the scanner where the field of view ends below (up to 0.95 % of a bare room, all under
+        # 2 m, docs/RESULTS.md, "A range floor for the heads"); read as 2 m, those points are kept.
+        self.min_range_m = float(min_range_m)
         act = ACTIVATIONS[activation]
         self.mlp = nn.Sequential(
             nn.Linear(in_features, hidden), act(),

@@ -12,7 +12,8 @@
 # anew: vpr-cpu-v14, model/weights/v14.pt beside the default (the default before v26). Then stage
 # 10: v13's network twice as wide, trained on stage 9's scans and high halls, and its heads anew:
 # vpr-cpu-v26 (the default before v31). Then stage 11, an intensity head and its intensity vote on
-# v26: vpr-cpu-v31, the default. About 10 h on 2 CPU cores.
+# v26: vpr-cpu-v31 (the default before v37). Then stage 12, a range floor for v31's heads, no
+# weight changed: vpr-cpu-v37, the default. About 10 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -213,4 +214,10 @@ $VPR synth -o "$DATA/free_stack_wide" --kinds symmetric,no_reflector --count 4 -
 # Its threshold stays v26's 0.35, the one the validation limit rule chooses (prints the table):
 PYTHONPATH=. .venv/bin/python scripts/select_threshold.py "$RUNS/cpu_v31.pt" --val $VAL9 --reflector-free \
     "$DATA/bare_val" "$DATA/bare_val_narrow" "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow"
-cp "$RUNS/cpu_v31.pt" model/weights/default.pt
+# Stage 12: v31's heads read the range with a floor of 2 m (docs/RESULTS.md, "A range floor for
+# the heads"): vpr-cpu-v37, the default; the threshold rule keeps 0.35 (prints the table).
+PYTHONPATH=. .venv/bin/python scripts/set_head_min_range.py "$RUNS/cpu_v31.pt" -o "$RUNS/cpu_v37.pt" \
+    --min-range 2.0 --name vpr-cpu-v37
+PYTHONPATH=. .venv/bin/python scripts/select_threshold.py "$RUNS/cpu_v37.pt" --val $VAL9 --reflector-free \
+    "$DATA/bare_val" "$DATA/bare_val_narrow" "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow"
+cp "$RUNS/cpu_v37.pt" model/weights/default.pt

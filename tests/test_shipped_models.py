@@ -25,10 +25,11 @@ def test_a_shipped_model_removes_most_ghosts_of_an_unseen_office_and_little_else
 
 @pytest.mark.parametrize("use_intensity", [True, False])
 def test_the_default_model_reads_the_scans_intensity_and_does_its_job_with_it_or_without(use_intensity):
-    """With its intensity vote, and with its second head (vpr-cpu-v31: an intensity head beside
-    the geometry head)."""
+    """With its intensity vote, and with its second head (vpr-cpu-v31's weights: an intensity head
+    beside the geometry head), both heads reading the range with vpr-cpu-v37's 2 m floor."""
     bundle = load_bundle(WEIGHTS / "default.pt")
     assert bundle.vote_intensity is not None and bundle.refinement_intensity is not None
+    assert bundle.refinement.min_range_m == bundle.refinement_intensity.min_range_m == 2.0
     scan = generate_scan("street", 7001, ScannerParams(step_deg=0.4), randomize_scanner=False)
     result = clean_points(scan.points, bundle, intensity=scan.intensity if use_intensity else None)
     assert result.intensity_used == use_intensity

@@ -1,0 +1,83 @@
+"""A refinement head's floor under the range it reads (RefinementHead.min_range_m): only points
+nearer than the floor are read differently, the floor travels in the model file, files written
+before it read as no floor, and scripts/set_head_min_range.py writes a renamed copy with one."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from model import inference
+from model.checkpoint import load_bundle, save_bundle
+from model.prepare import prepare
+from model.refinement import point_features
+from model.unprojection import sorted_point_layers
+from tests.conftest import mirror_room
+from tests.test_inference import plumbing_bundle
+from tests.test_refinement_features import PIPELINE
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def room_with_a_wall_beside_the_scanner():
+    """mirror_room plus a wall 0.3 m beside the scanner, from the floor up: points 0.3-2 m out."""
+    points, labels = mirror_room(n_box=3000, n_wall=8000)
+    rng = np.random.default_rng(1)
+    wall = np.column_stack([rng.uniform(-1.0, 1.0, 4000), np.full(4000, 0.3), rng.uniform(-1.5, 0.5, 4000)])
+    return np.concatenate([points, wall]), np.concatenate([labels, np.zeros(len(wall), labels.dtype)])
+
+
+def test_the_floor_changes_the_range_column_of_near_points_and_nothing_else():
+    points, _ = room_with_a_wall_beside_the_scanner()
+    prepared = prepare(points, PIPELINE, [0])
+    layer_map = prepared.layer_map
+    layers = sorted_point_layers(layer_map)
+    prob = np.random.default_rng(0).random(layer_map.ranges.shape).astype(np.float32)
+    plain = point_features(layer_map, layers, prob)
+    floored = point_features(layer_map, layers, prob, min_range_m=2.0)
+    near = layers.range < 2.0
+    assert near.sum() > 1000 and (~near).sum() > 1000
+    np.testing.assert_allclose(floored[near, 0], 2.0 / 50.0, rtol=1e-6)
+    np.testing.assert_array_equal(floored[~near], plain[~near])
+    np.testing.assert_array_equal(floored[:, 1:], plain[:, 1:])
+
+
+def test_a_heads_floor_is_saved_read_back_and_used_and_older_files_have_none(tmp_path):
+    bundle = plumbing_bundle()
+    points, _ = room_with_a_wall_beside_the_scanner()
+    prepared = prepare(points, bundle.pipeline, bundle.network.config.path_levels)
+    prob, cell_feats = inference.predict_cells(bundle, prepared)
+    without = inference.score_points(bundle, prepared, prob, cell_feats, "refined")
+    bundle.refinement.min_range_m = 2.0
+    path = tmp_path / "floored.pt"
+    save_bundle(bundle, path)
+    loaded = load_bundle(path)
+    assert loaded.refinement.min_range_m == 2.0
+    floored = inference.score_points(loaded, prepared, prob, cell_feats, "refined")
+    ranges = np.linalg.norm(points, axis=1)
+    # Points 2 m out or more are read as before; some nearer ones are scored differently.
+    np.testing.assert_array_equal(floored[ranges >= 2.0], without[ranges >= 2.0])
+    assert not np.array_equal(floored[ranges < 2.0], without[ranges < 2.0])
+    payload = torch.load(path, weights_only=False)
+    del payload["refinement"]["min_range_m"]                 # a file written before the floor
+    torch.save(payload, path)
+    assert load_bundle(path).refinement.min_range_m == 0.0
+
+
+def test_the_script_writes_a_renamed_copy_whose_heads_have_the_floor(tmp_path):
+    source, copy = tmp_path / "m.pt", tmp_path / "floored.pt"
+    save_bundle(plumbing_bundle(), source)
+    done = subprocess.run([sys.executable, "scripts/set_head_min_range.py", str(source), "-o", str(copy),
+                           "--min-range", "2.0", "--name", "floored"], cwd=ROOT, capture_output=True, text=True,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr
+    original, floored = load_bundle(source), load_bundle(copy)
+    assert floored.name == "floored" and floored.refinement.min_range_m == 2.0
+    assert floored.metadata["head_min_range_from"] == {"model": original.name, "sha256": original.sha256,
+                                                       "min_range_m": 2.0}
+    assert original.refinement.min_range_m == 0.0
+    refused = subprocess.run([sys.executable, "scripts/set_head_min_range.py", str(source), "-o", str(copy),
+                              "--min-range", "-1", "--name", "x"], cwd=ROOT, capture_output=True, text=True,
+                             env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert refused.returncode != 0 and "--min-range must be 0 or more" in refused.stderr
