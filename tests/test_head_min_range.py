@@ -65,19 +65,20 @@ def test_a_heads_floor_is_saved_read_back_and_used_and_older_files_have_none(tmp
     assert load_bundle(path).refinement.min_range_m == 0.0
 
 
+def set_head_min_range(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "scripts/set_head_min_range.py", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+
+
 def test_the_script_writes_a_renamed_copy_whose_heads_have_the_floor(tmp_path):
     source, copy = tmp_path / "m.pt", tmp_path / "floored.pt"
     save_bundle(plumbing_bundle(), source)
-    done = subprocess.run([sys.executable, "scripts/set_head_min_range.py", str(source), "-o", str(copy),
-                           "--min-range", "2.0", "--name", "floored"], cwd=ROOT, capture_output=True, text=True,
-                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    done = set_head_min_range(source, "-o", copy, "--min-range", "2.0", "--name", "floored")
     assert done.returncode == 0, done.stderr
     original, floored = load_bundle(source), load_bundle(copy)
     assert floored.name == "floored" and floored.refinement.min_range_m == 2.0
     assert floored.metadata["head_min_range_from"] == {"model": original.name, "sha256": original.sha256,
                                                        "min_range_m": 2.0}
     assert original.refinement.min_range_m == 0.0
-    refused = subprocess.run([sys.executable, "scripts/set_head_min_range.py", str(source), "-o", str(copy),
-                              "--min-range", "-1", "--name", "x"], cwd=ROOT, capture_output=True, text=True,
-                             env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    refused = set_head_min_range(source, "-o", copy, "--min-range", "-1", "--name", "x")
     assert refused.returncode != 0 and "--min-range must be 0 or more" in refused.stderr
