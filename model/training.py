@@ -79,6 +79,10 @@ class TrainConfig(BaseModel):
     # drawn apart from the network's: where a scan's intensity follows no model the head learned,
     # its geometry columns must still decide (docs/RESULTS.md, vpr-cpu-v29).
     refine_intensity_dropout: float = Field(0.0, ge=0.0, le=1.0)
+    # A floor (m) under the range column the head is trained and run with (RefinementHead.min_range_m;
+    # 0: none, every head trained before vpr-cpu-v38). vpr-cpu-v37 put a 2 m floor under heads
+    # trained without one; a head trained with it never learns anything of the range below it.
+    refine_min_range_m: float = Field(0.0, ge=0.0)
     vote_steps: int = 4000                # the neighbourhood vote's (model/vote.py), when it is trained
 
     @property
@@ -412,12 +416,14 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
                     points_per_scan: int, rng: np.random.Generator,
                     loader: SampleLoader | None = None,
                     progress: Progress | None = None,
-                    mirror: int = MIRROR_VERSION, intensity: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+                    mirror: int = MIRROR_VERSION, intensity: bool = False,
+                    min_range_m: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Point features, labels and weights from the frozen network, `points_per_scan` points a scan
     at most: up to half of them virtual and the rest real, each class drawn uniformly and weighted
     by (its points in the scan) / (points drawn), so the weighted sample has the scan's true class
     balance. Scans are prepared (or loaded from the `loader`'s map cache) one at a time. With
-    `intensity` the features of a head that reads it, from the scans that carry intensity only."""
+    `intensity` the features of a head that reads it, from the scans that carry intensity only;
+    `min_range_m` the floor under the range column the head will run with."""
     bundle = ModelBundle("refinement", pipeline, network).eval()
 
     def draw(sample: Sample, path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -433,7 +439,8 @@ def refinement_data(network: VirtualPointNet, paths: list[Path], pipeline: Pipel
         chosen, weight = balanced_draw(point_labels, np.arange(point_labels.size), points_per_scan, rng)
         # A point's features depend on the map and on it alone: only the drawn points are computed.
         feats = point_features(layer_map, sorted_point_layers(layer_map, chosen), prob, cell_feats,
-                               mirror=MirrorGeometry.of(sample.prepared, mirror), brightness=brightness)
+                               mirror=MirrorGeometry.of(sample.prepared, mirror), brightness=brightness,
+                               min_range_m=min_range_m)
         return feats, np.stack([point_labels[chosen], weight], axis=1)
 
     return rows_of_scans(paths, draw, loader or SampleLoader(pipeline, network.config.path_levels, None),
@@ -473,11 +480,12 @@ def train_refinement(network: VirtualPointNet, train: list[Path], pipeline: Pipe
     too (model.vote.IntensityTables.head_columns), trained on the scans that carry it."""
     rng = np.random.default_rng(config.seed + 1)
     feats, target = refinement_data(network, train, pipeline, config.refine_points_per_scan, rng, loader, progress,
-                                    config.refine_mirror, intensity)
+                                    config.refine_mirror, intensity, config.refine_min_range_m)
     if len(feats) == 0:
         raise ValueError("no refinement scan gave rows" + (" (none has usable intensity)" if intensity else ""))
     head = RefinementHead(feats.shape[1], hidden=config.refine_hidden, mirror=config.refine_mirror,
-                          activation=config.refine_activation, intensity=intensity)
+                          activation=config.refine_activation, intensity=intensity,
+                          min_range_m=config.refine_min_range_m)
     return fit_head(feats, target, config.refine_hidden, config.refine_steps, rng, log=log, progress=progress,
                     record=record, head=head, evidence_dropout=config.refine_evidence_dropout,
                     evidence_columns=network_columns(feats.shape[1], config.refine_mirror, intensity),

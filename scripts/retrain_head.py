@@ -39,12 +39,17 @@ def main() -> None:
     parser.add_argument("--intensity-dropout", type=float, default=0.0, metavar="SHARE",
                         help="with --intensity, the share of training rows whose intensity columns are swapped "
                              "for another row's (TrainConfig.refine_intensity_dropout; 0: none)")
+    parser.add_argument("--min-range", type=float, default=0.0, metavar="M",
+                        help="the floor (m) under the range column the head is trained and run with "
+                             "(TrainConfig.refine_min_range_m; 0: none)")
     parser.add_argument("--intensity", action="store_true",
                         help="train the model's refinement head for scans with intensity instead, keep the rest "
                              "(then retrain its intensity vote on this head: scripts/train_vote.py --intensity)")
     args = parser.parse_args()
     if args.intensity_dropout and not args.intensity:
         parser.error("--intensity-dropout is for an intensity head: add --intensity")
+    if args.min_range < 0:
+        parser.error(f"--min-range must be 0 or more metres, got {args.min_range}")
     set_cpu_threads()
     started = time.perf_counter()
     base = load_bundle(args.model)
@@ -53,7 +58,8 @@ def main() -> None:
                             "refine_hidden": args.hidden, "refine_activation": args.activation,
                             "refine_mirror": args.mirror_version,
                             "refine_evidence_dropout": args.evidence_dropout,
-                            "refine_intensity_dropout": args.intensity_dropout})
+                            "refine_intensity_dropout": args.intensity_dropout,
+                            "refine_min_range_m": args.min_range})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
@@ -63,7 +69,8 @@ def main() -> None:
         base.metadata["refinement_intensity"] = {
             "network_of": origin, "refine_scans": [p.stem for p in refine], "refine_steps": args.steps,
             "hidden": args.hidden, "evidence_dropout": args.evidence_dropout,
-            "intensity_dropout": args.intensity_dropout, "seconds": time.perf_counter() - started}
+            "intensity_dropout": args.intensity_dropout, "min_range_m": args.min_range,
+            "seconds": time.perf_counter() - started}
         print(args.output, save_bundle(base, args.output))
         return
     bundle = base
@@ -76,7 +83,8 @@ def main() -> None:
         "head": {"network_of": origin,
                  "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden, "activation": args.activation,
                  "points_per_scan": config.refine_points_per_scan,
-                 "evidence_dropout": args.evidence_dropout, "seconds": time.perf_counter() - started},
+                 "evidence_dropout": args.evidence_dropout, "min_range_m": args.min_range,
+                 "seconds": time.perf_counter() - started},
     })
     print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")
     print(args.output, save_bundle(bundle, args.output))

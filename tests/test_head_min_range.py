@@ -82,3 +82,47 @@ def test_the_script_writes_a_renamed_copy_whose_heads_have_the_floor(tmp_path):
     assert original.refinement.min_range_m == 0.0
     refused = set_head_min_range(source, "-o", copy, "--min-range", "-1", "--name", "x")
     assert refused.returncode != 0 and "--min-range must be 0 or more" in refused.stderr
+
+
+def labelled_room_file(tmp_path) -> Path:
+    points, labels = room_with_a_wall_beside_the_scanner()
+    path = tmp_path / "room.npy"
+    np.save(path, np.column_stack([points, labels]).astype(np.float32))
+    return path
+
+
+def test_a_head_trained_with_a_floor_is_trained_on_floored_rows_and_keeps_the_floor(tmp_path):
+    from model.network import NetworkConfig, VirtualPointNet
+    from model.training import TrainConfig, refinement_data, train_refinement
+    path = labelled_room_file(tmp_path)
+    torch.manual_seed(0)
+    network = VirtualPointNet(NetworkConfig.preset("cpu")).eval()
+    rows = {floor: refinement_data(network, [path], PIPELINE, 4000, np.random.default_rng(0), min_range_m=floor)[0]
+            for floor in (0.0, 2.0)}
+    near = (rows[0.0][:, 0] < 2.0 / 50.0).numpy()
+    assert near.sum() > 100 and (~near).sum() > 100       # the same points drawn, some of them near
+    np.testing.assert_allclose(rows[2.0][near, 0], 2.0 / 50.0, rtol=1e-6)
+    np.testing.assert_array_equal(rows[2.0][~near], rows[0.0][~near])
+    np.testing.assert_array_equal(rows[2.0][:, 1:], rows[0.0][:, 1:])
+    config = TrainConfig(refine_steps=5, refine_hidden=8, refine_min_range_m=2.0)
+    head = train_refinement(network, [path], PIPELINE, config, log=lambda line: None)
+    assert head.min_range_m == 2.0
+    assert train_refinement(network, [path], PIPELINE, config.model_copy(update={"refine_min_range_m": 0.0}),
+                            log=lambda line: None).min_range_m == 0.0
+
+
+def retrain_head(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "scripts/retrain_head.py", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+
+
+def test_retrain_head_trains_a_head_with_the_floor_asked_for_and_refuses_a_negative_one(tmp_path):
+    source, output, room = tmp_path / "m.pt", tmp_path / "floored.pt", labelled_room_file(tmp_path)
+    save_bundle(plumbing_bundle(), source)
+    common = ["--name", "floored", "--refine", room, "--val", room, "--steps", "5", "--hidden", "8"]
+    done = retrain_head(source, "-o", output, *common, "--min-range", "2.0")
+    assert done.returncode == 0, done.stderr
+    trained = load_bundle(output)
+    assert trained.refinement.min_range_m == 2.0 and trained.metadata["head"]["min_range_m"] == 2.0
+    refused = retrain_head(source, "-o", tmp_path / "x.pt", *common, "--min-range", "-1")
+    assert refused.returncode != 0 and "--min-range must be 0 or more metres" in refused.stderr
