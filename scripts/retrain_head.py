@@ -42,6 +42,9 @@ def main() -> None:
     parser.add_argument("--min-range", type=float, default=0.0, metavar="M",
                         help="the floor (m) under the range column the head is trained and run with "
                              "(TrainConfig.refine_min_range_m; 0: none)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="the seed of the head's row draw and batches (default: the network's training seed, "
+                             "as every shipped head); another seed measures how far one head run spreads")
     parser.add_argument("--intensity", action="store_true",
                         help="train the model's refinement head for scans with intensity instead, keep the rest "
                              "(then retrain its intensity vote on this head: scripts/train_vote.py --intensity)")
@@ -59,7 +62,8 @@ def main() -> None:
                             "refine_mirror": args.mirror_version,
                             "refine_evidence_dropout": args.evidence_dropout,
                             "refine_intensity_dropout": args.intensity_dropout,
-                            "refine_min_range_m": args.min_range})
+                            "refine_min_range_m": args.min_range,
+                            **({} if args.seed is None else {"seed": args.seed})})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
@@ -70,7 +74,7 @@ def main() -> None:
             "network_of": origin, "refine_scans": [p.stem for p in refine], "refine_steps": args.steps,
             "hidden": args.hidden, "evidence_dropout": args.evidence_dropout,
             "intensity_dropout": args.intensity_dropout, "min_range_m": args.min_range,
-            "seconds": time.perf_counter() - started}
+            "seed": config.seed, "seconds": time.perf_counter() - started}
         print(args.output, save_bundle(base, args.output))
         return
     bundle = base
@@ -84,7 +88,7 @@ def main() -> None:
                  "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden, "activation": args.activation,
                  "points_per_scan": config.refine_points_per_scan,
                  "evidence_dropout": args.evidence_dropout, "min_range_m": args.min_range,
-                 "seconds": time.perf_counter() - started},
+                 "seed": config.seed, "seconds": time.perf_counter() - started},
     })
     print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")
     print(args.output, save_bundle(bundle, args.output))

@@ -116,7 +116,7 @@ def retrain_head(*args) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
 
 
-def test_retrain_head_trains_a_head_with_the_floor_asked_for_and_refuses_a_negative_one(tmp_path):
+def test_retrain_head_trains_a_head_with_the_floor_and_seed_asked_for_and_refuses_a_negative_floor(tmp_path):
     source, output, room = tmp_path / "m.pt", tmp_path / "floored.pt", labelled_room_file(tmp_path)
     save_bundle(plumbing_bundle(), source)
     common = ["--name", "floored", "--refine", room, "--val", room, "--steps", "5", "--hidden", "8"]
@@ -124,5 +124,11 @@ def test_retrain_head_trains_a_head_with_the_floor_asked_for_and_refuses_a_negat
     assert done.returncode == 0, done.stderr
     trained = load_bundle(output)
     assert trained.refinement.min_range_m == 2.0 and trained.metadata["head"]["min_range_m"] == 2.0
+    assert trained.metadata["head"]["seed"] == 0                   # the network's, as shipped heads
+    reseeded = tmp_path / "reseeded.pt"
+    assert retrain_head(source, "-o", reseeded, *common, "--seed", "3").returncode == 0
+    other = load_bundle(reseeded)
+    assert other.metadata["head"]["seed"] == 3 and other.refinement.min_range_m == 0.0
+    assert not torch.equal(other.refinement.mlp[0].weight, trained.refinement.mlp[0].weight)
     refused = retrain_head(source, "-o", tmp_path / "x.pt", *common, "--min-range", "-1")
     assert refused.returncode != 0 and "--min-range must be 0 or more metres" in refused.stderr
