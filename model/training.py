@@ -80,8 +80,9 @@ class TrainConfig(BaseModel):
     # its geometry columns must still decide (docs/RESULTS.md, vpr-cpu-v29).
     refine_intensity_dropout: float = Field(0.0, ge=0.0, le=1.0)
     # A floor (m) under the range column the head is trained and run with (RefinementHead.min_range_m;
-    # 0: none, every head trained before vpr-cpu-v38). vpr-cpu-v37 put a 2 m floor under heads
-    # trained without one; a head trained with it never learns anything of the range below it.
+    # 0: none, every shipped head). vpr-cpu-v37 put a 2 m floor under heads trained without one;
+    # a head trained with it never sees the range below it (vpr-cpu-v38 was so trained and did
+    # worse: docs/RESULTS.md, "A head trained with its floor").
     refine_min_range_m: float = Field(0.0, ge=0.0)
     vote_steps: int = 4000                # the neighbourhood vote's (model/vote.py), when it is trained
 
