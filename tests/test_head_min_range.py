@@ -65,9 +65,13 @@ def test_a_heads_floor_is_saved_read_back_and_used_and_older_files_have_none(tmp
     assert load_bundle(path).refinement.min_range_m == 0.0
 
 
-def set_head_min_range(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "scripts/set_head_min_range.py", *map(str, args)], cwd=ROOT,
+def run_script(script: str, *args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, f"scripts/{script}", *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+
+
+def set_head_min_range(*args) -> subprocess.CompletedProcess:
+    return run_script("set_head_min_range.py", *args)
 
 
 def test_the_script_writes_a_renamed_copy_whose_heads_have_the_floor(tmp_path):
@@ -112,8 +116,7 @@ def test_a_head_trained_with_a_floor_is_trained_on_floored_rows_and_keeps_the_fl
 
 
 def retrain_head(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "scripts/retrain_head.py", *map(str, args)], cwd=ROOT,
-                          capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    return run_script("retrain_head.py", *args)
 
 
 def test_retrain_head_trains_a_head_with_the_floor_and_seed_asked_for_and_refuses_a_negative_floor(tmp_path):
