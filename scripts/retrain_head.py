@@ -68,13 +68,14 @@ def main() -> None:
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
                             intensity=args.intensity)
+    # What either kind of head records about its training (the two branches add their own keys).
+    trained = {"network_of": origin, "refine_steps": args.steps, "hidden": args.hidden,
+               "evidence_dropout": args.evidence_dropout, "min_range_m": args.min_range,
+               "seed": config.seed, "seconds": time.perf_counter() - started}
     if args.intensity:
         base.name, base.refinement_intensity = args.name, head.eval()
         base.metadata["refinement_intensity"] = {
-            "network_of": origin, "refine_scans": [p.stem for p in refine], "refine_steps": args.steps,
-            "hidden": args.hidden, "evidence_dropout": args.evidence_dropout,
-            "intensity_dropout": args.intensity_dropout, "min_range_m": args.min_range,
-            "seed": config.seed, "seconds": time.perf_counter() - started}
+            **trained, "refine_scans": [p.stem for p in refine], "intensity_dropout": args.intensity_dropout}
         print(args.output, save_bundle(base, args.output))
         return
     bundle = base
@@ -84,11 +85,8 @@ def main() -> None:
     threshold, _ = calibrate_and_validate(bundle, [loader.load(path) for path in val_paths])
     bundle.metadata.update({
         "refine_scans": [p.stem for p in refine],
-        "head": {"network_of": origin,
-                 "mirror_features": head.mirror, "refine_steps": args.steps, "hidden": args.hidden, "activation": args.activation,
-                 "points_per_scan": config.refine_points_per_scan,
-                 "evidence_dropout": args.evidence_dropout, "min_range_m": args.min_range,
-                 "seed": config.seed, "seconds": time.perf_counter() - started},
+        "head": {**trained, "mirror_features": head.mirror, "activation": args.activation,
+                 "points_per_scan": config.refine_points_per_scan},
     })
     print({rule: round(m["f1"], 4) for rule, m in bundle.metadata["validation"].items()}, f"threshold {threshold}")
     print(args.output, save_bundle(bundle, args.output))
