@@ -13,6 +13,12 @@ with the best mean F1 over the --select groups (each group pooled, the groups we
 each single model is also scored at its own calibrated threshold, as it ships. For a set without
 ghosts (bare rooms) the figure that counts is the share of its points removed, and how many of
 its scans lose more than the target's 0.2 %.
+
+With --limit NAME=DIR (reflector-free validation scans, repeatable) every combination is also held
+to the rule a single model ships by (model/threshold_rule.py, scripts/select_threshold.py): the best
+F1 of the --select scans pooled together among the thresholds at which no --limit scan loses more
+than 0.2 % (its `validation_mean_f1` is then that pooled F1); a combination no threshold keeps
+within the limit is reported and not scored.
 """
 from __future__ import annotations
 
@@ -26,10 +32,10 @@ import numpy as np
 from cli.evaluate_command import model_scores_of_file, scan_files
 from cli.inputs import scan_names, validation_group
 from model.evaluation import point_metrics, pr_curve
+from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, DEFAULT_THRESHOLDS, choose, threshold_rows
 
 THRESHOLDS = np.round(np.arange(0.2, 0.801, 0.025), 3)
-# The reflector-free target (issue: "reflector-free scans lose <= 0.2 % of their points").
-FREE_LIMIT_PERCENT = 0.2
+FREE_LIMIT_PERCENT = DEFAULT_MAX_REMOVED_PERCENT
 
 
 def cached_scores(model: Path, set_name: str, paths: list[Path], cache: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -91,6 +97,18 @@ def choose_threshold(select: dict[str, tuple[list, list[list[np.ndarray]]]], mem
     return float(THRESHOLDS[best]), float(mean_f1[best])
 
 
+def limit_rule_threshold(select: dict[str, tuple[list, list[list[np.ndarray]]]],
+                         limit: dict[str, tuple[list, list[list[np.ndarray]]]], members: tuple[int, ...],
+                         how: str = "mean") -> tuple[float | None, float | None]:
+    """The combination's threshold by the validation limit rule, and the pooled validation F1 there;
+    (None, None) where no threshold keeps every reflector-free scan within the limit."""
+    val = [(scan_labels, scan_scores) for labels, per_model in select.values()
+           for scan_labels, scan_scores in zip(labels, combined(members, per_model, how))]
+    free = [scan_scores for _, per_model in limit.values() for scan_scores in combined(members, per_model, how)]
+    chosen = choose(threshold_rows(val, free, DEFAULT_THRESHOLDS), DEFAULT_MAX_REMOVED_PERCENT)
+    return (None, None) if chosen is None else (chosen["threshold"], chosen["f1"])
+
+
 def figures_cell(name: str, figures: dict) -> str:
     """One set's figures in a line: F1 and precision, or for a reflector-free set what it loses."""
     if figures["virtual"] == 0:   # reflector-free: what it loses
@@ -105,6 +123,8 @@ def main() -> None:
     parser.add_argument("--select", action="append", required=True,
                         help="NAME=DIR or NAME=DIR/*: a validation group for the threshold")
     parser.add_argument("--set", action="append", required=True, help="NAME=DIR or NAME=DIR/*: a held-out set to score")
+    parser.add_argument("--limit", action="append", default=[],
+                        help="NAME=DIR or NAME=DIR/*: reflector-free validation scans for the limit rule")
     parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
     parser.add_argument("--combine", default="mean,min", help=f"comma-separated, of {', '.join(COMBINE)}")
     parser.add_argument("--json", type=Path)
@@ -122,6 +142,7 @@ def main() -> None:
 
     try:
         select = {name: load(name, paths) for name, paths in map(validation_group, args.select)}
+        limit = {name: load(name, paths) for name, paths in map(validation_group, args.limit)}
         held_out = {name: load(name, paths) for name, paths in map(validation_group, args.set)}
     except ValueError as error:
         raise SystemExit(f"error: {error}")
@@ -139,7 +160,15 @@ def main() -> None:
         thresholds = [("validation", *choose_threshold(select, members, how))]
         if len(members) == 1:
             thresholds.append(("own", own_threshold(args.models[members[0]]), None))
+        if limit:
+            thresholds.append(("limit rule", *limit_rule_threshold(select, limit, members, how)))
         for source, threshold, select_mean in thresholds:
+            if threshold is None:   # recorded, so the JSON says the rule refused this combination
+                results.append({"members": [names[m] for m in members], "combine": how, "threshold_from": source,
+                                "threshold": None, "validation_mean_f1": None, "sets": {}})
+                print(f"{'+'.join(names[m] for m in members)} ({how}): no threshold keeps every --limit scan "
+                      f"within {FREE_LIMIT_PERCENT} %", flush=True)
+                continue
             row = {"members": [names[m] for m in members], "combine": how, "threshold_from": source,
                    "threshold": threshold, "validation_mean_f1": select_mean,
                    "sets": {name: set_figures(labels, combined(members, per_model, how), threshold)

@@ -19,39 +19,12 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from cli.evaluate_command import model_scores_of_file
 from cli.inputs import labelled_files
 from model.checkpoint import load_bundle
 from model.clean import set_cpu_threads
 from model.errors import ScanInputError
-from model.evaluation import point_metrics
-
-DEFAULT_THRESHOLDS = (0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
-
-
-def threshold_rows(val: list[tuple[np.ndarray, np.ndarray]], free: list[np.ndarray],
-                   thresholds) -> list[dict]:
-    """Per threshold: the pooled metrics of the `val` (labels, scores) scans and the worst share,
-    in per cent, of a reflector-free scan's points (`free`: each scan's scores) at or above it."""
-    labels = np.concatenate([l for l, _ in val]).astype(bool)
-    scores = np.concatenate([s for _, s in val])
-    rows = []
-    for t in thresholds:
-        worst = max((float(np.mean(s >= t)) * 100 for s in free), default=0.0)
-        rows.append({"threshold": float(t), "worst_free_removed_percent": worst,
-                     **point_metrics(labels, scores >= t)})
-    return rows
-
-
-def choose(rows: list[dict], max_removed: float) -> dict | None:
-    """The row of best F1 among those within the limit, the lower threshold on a tie; None where
-    no threshold keeps every reflector-free scan within it."""
-    allowed = [r for r in rows if r["worst_free_removed_percent"] <= max_removed]
-    if not allowed:
-        return None
-    return max(allowed, key=lambda r: (r["f1"], -r["threshold"]))
+from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, DEFAULT_THRESHOLDS, choose, threshold_rows
 
 
 def main() -> None:
@@ -60,7 +33,8 @@ def main() -> None:
     parser.add_argument("--val", type=Path, nargs="+", required=True, help="labelled validation scans or directories")
     parser.add_argument("--reflector-free", type=Path, nargs="+", required=True,
                         help="validation scans without ghosts, or directories of them")
-    parser.add_argument("--max-removed", type=float, default=0.2, help="per cent of one scan's points (default 0.2)")
+    parser.add_argument("--max-removed", type=float, default=DEFAULT_MAX_REMOVED_PERCENT,
+                        help=f"per cent of one scan's points (default {DEFAULT_MAX_REMOVED_PERCENT})")
     parser.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
     parser.add_argument("--json", type=Path, help="write the table and the choice here")
     args = parser.parse_args()

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from bench.ensemble import choose_threshold, combined, set_figures
+from bench.ensemble import choose_threshold, combined, limit_rule_threshold, set_figures
 
 
 def test_members_scores_are_combined_point_by_point():
@@ -37,3 +37,22 @@ def test_a_reflector_free_set_counts_the_scans_that_lose_more_than_the_target():
     assert figures["scans_over_limit"] == 1
     assert figures["worst_scan_removed_percent"] == pytest.approx(0.5)
     assert figures["real_removed_share"] == pytest.approx(6 / 2000)
+
+
+def test_the_limit_rule_holds_a_combination_to_the_reflector_free_scans_as_a_single_model():
+    # Validation: ghosts at 0.37 and 0.9, real at 0.32 and 0.1: only 0.35 is perfect (0.30 removes a
+    # real point, 0.40 misses a ghost).
+    select = {"val": ([np.array([1, 1, 0, 0], bool)],
+                      [[np.array([0.37, 0.9, 0.32, 0.1])], [np.array([0.37, 0.9, 0.32, 0.1])]])}
+    # A reflector-free scan on which member 0 puts 0.3 % of the points at 0.37, member 1 none.
+    lossy, clean = np.full(1000, 0.1), np.full(1000, 0.1)
+    lossy[:3] = 0.37
+    limit = {"free": ([np.zeros(1000, bool)], [[lossy], [clean]])}
+    assert limit_rule_threshold(select, limit, (1,))[0] == 0.35
+    assert limit_rule_threshold(select, limit, (0,))[0] == 0.40       # 0.35 would lose 0.3 % of a scan
+    # Their mean puts those points at 0.235: below every threshold of the rule, so 0.35 again.
+    threshold, f1 = limit_rule_threshold(select, limit, (0, 1), "mean")
+    assert threshold == 0.35 and f1 == pytest.approx(1.0)
+    # Where every threshold loses too much the rule refuses the combination.
+    lossy[:10] = 0.9
+    assert limit_rule_threshold(select, limit, (0,)) == (None, None)

@@ -1,4 +1,5 @@
-"""scripts/select_threshold.py: the validation limit rule for a model's threshold."""
+"""The validation limit rule for a model's threshold (model/threshold_rule.py) and
+scripts/select_threshold.py, which applies it to a model file."""
 import json
 import subprocess
 import sys
@@ -6,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
+from model.threshold_rule import choose, threshold_rows
 
-from select_threshold import choose, threshold_rows  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_the_rule_takes_the_best_f1_among_thresholds_that_keep_every_reflector_free_scan_within_the_limit():
