@@ -66,13 +66,21 @@ def own_threshold(model: Path) -> float:
     return float(load_bundle(model).pipeline.threshold)
 
 
-def set_figures(labels: list[np.ndarray], scores: list[np.ndarray], threshold: float) -> dict:
+def set_figures(labels: list[np.ndarray], scores: list[np.ndarray], threshold: float,
+                names: list[str] | None = None) -> dict:
     """Pooled metrics of one set at `threshold`, and per scan the share of real points removed
-    (what the reflector-free target counts)."""
+    (what the reflector-free target counts). With the scans' `names`, also which scans without a
+    ghost lose more than the target, and how much (a set with ghosts holds some: test's
+    no_reflector and symmetric scans), so that a comparison can name the scans newly over it."""
     pooled = point_metrics(np.concatenate(labels), np.concatenate(scores) >= threshold)
     shares = [100.0 * point_metrics(l, s >= threshold)["real_removed_share"] for l, s in zip(labels, scores)]
-    return {**pooled, "scans": len(labels), "worst_scan_removed_percent": max(shares),
-            "scans_over_limit": sum(share > FREE_LIMIT_PERCENT for share in shares)}
+    figures = {**pooled, "scans": len(labels), "worst_scan_removed_percent": max(shares),
+               "scans_over_limit": sum(share > FREE_LIMIT_PERCENT for share in shares)}
+    if names is not None:
+        figures["reflector_free_scans_over_limit"] = {
+            name: round(share, 4) for name, share, scan_labels in zip(names, shares, labels)
+            if share > FREE_LIMIT_PERCENT and not scan_labels.any()}
+    return figures
 
 
 # How the members' scores of one point become one: the mean; the median; the lowest (a point is
@@ -143,7 +151,9 @@ def main() -> None:
     try:
         select = {name: load(name, paths) for name, paths in map(validation_group, args.select)}
         limit = {name: load(name, paths) for name, paths in map(validation_group, args.limit)}
-        held_out = {name: load(name, paths) for name, paths in map(validation_group, args.set)}
+        held_out_paths = dict(map(validation_group, args.set))
+        held_out = {name: load(name, paths) for name, paths in held_out_paths.items()}
+        held_out_names = {name: scan_names(scan_files(paths)) for name, paths in held_out_paths.items()}
     except ValueError as error:
         raise SystemExit(f"error: {error}")
     names = [m.stem for m in args.models]
@@ -171,7 +181,7 @@ def main() -> None:
                 continue
             row = {"members": [names[m] for m in members], "combine": how, "threshold_from": source,
                    "threshold": threshold, "validation_mean_f1": select_mean,
-                   "sets": {name: set_figures(labels, combined(members, per_model, how), threshold)
+                   "sets": {name: set_figures(labels, combined(members, per_model, how), threshold, held_out_names[name])
                             for name, (labels, per_model) in held_out.items()}}
             results.append(row)
             print(f"{'+'.join(row['members'])} ({how}) @ {threshold} ({source}): "

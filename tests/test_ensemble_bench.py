@@ -35,6 +35,13 @@ def test_a_reflector_free_set_counts_the_scans_that_lose_more_than_the_target():
     second[:5] = 0.9     # 0.5 % removed: over
     figures = set_figures(labels, [first, second], 0.5)
     assert figures["scans_over_limit"] == 1
+    assert "reflector_free_scans_over_limit" not in figures
+    # Named, only the reflector-free scans over the target count: a scan with a ghost losing 0.5 %
+    # of its real points is judged by its F1, not by the limit.
+    ghostly = np.zeros(1000, bool)
+    ghostly[-1] = True
+    named = set_figures(labels + [ghostly], [first, second, second], 0.5, ["a", "b", "c"])
+    assert named["reflector_free_scans_over_limit"] == {"b": pytest.approx(0.5)}
     assert figures["worst_scan_removed_percent"] == pytest.approx(0.5)
     assert figures["real_removed_share"] == pytest.approx(6 / 2000)
 
