@@ -172,18 +172,18 @@ def main() -> None:
             thresholds.append(("own", own_threshold(args.models[members[0]]), None))
         if limit:
             thresholds.append(("limit rule", *limit_rule_threshold(select, limit, members, how)))
+        # The held-out scores of this combination, combined once for all its thresholds.
+        held_out_scores = {name: combined(members, per_model, how) for name, (_, per_model) in held_out.items()}
         for source, threshold, select_mean in thresholds:
+            row = {"members": [names[m] for m in members], "combine": how, "threshold_from": source,
+                   "threshold": threshold, "validation_mean_f1": select_mean, "sets": {}}
+            results.append(row)
             if threshold is None:   # recorded, so the JSON says the rule refused this combination
-                results.append({"members": [names[m] for m in members], "combine": how, "threshold_from": source,
-                                "threshold": None, "validation_mean_f1": None, "sets": {}})
-                print(f"{'+'.join(names[m] for m in members)} ({how}): no threshold keeps every --limit scan "
+                print(f"{'+'.join(row['members'])} ({how}): no threshold keeps every --limit scan "
                       f"within {FREE_LIMIT_PERCENT} %", flush=True)
                 continue
-            row = {"members": [names[m] for m in members], "combine": how, "threshold_from": source,
-                   "threshold": threshold, "validation_mean_f1": select_mean,
-                   "sets": {name: set_figures(labels, combined(members, per_model, how), threshold, held_out_names[name])
-                            for name, (labels, per_model) in held_out.items()}}
-            results.append(row)
+            row["sets"] = {name: set_figures(labels, held_out_scores[name], threshold, held_out_names[name])
+                           for name, (labels, _) in held_out.items()}
             print(f"{'+'.join(row['members'])} ({how}) @ {threshold} ({source}): "
                   + ", ".join(figures_cell(n, f) for n, f in row["sets"].items()), flush=True)
     if args.json:
