@@ -1,0 +1,140 @@
+"""The region gate (model/ghost_regions.py) measured: chosen on validation, scored on held-out sets.
+
+    .venv/bin/python -m bench.region_gate model/weights/default.pt \\
+        --val data/val data/rr_val data/val_wide data/rr_val_wide data/rooms_val \\
+        --limit data/bare_val data/bare_val_narrow data/high_val data/high_val_narrow data/high_val2 data/high_val2_narrow \\
+        --set data/test data/fresh_free ... --cache runs/ensemble --json docs/results/region_gate_v37.json
+
+Every scan is scored once by the model (cached as bench.ensemble caches it); then for each
+threshold its flagged points are linked into regions once, and each gate is applied to them. Per
+gate the threshold is chosen by the validation limit rule (model/threshold_rule.py: best pooled
+validation F1 with every --limit scan within 0.2 %), and the gate of best validation F1 among
+those the rule allows is reported as chosen. The held-out sets are scored at each gate's own
+threshold: pooled P / R / F1 and, for their reflector-free scans, the ones over 0.2 %.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bench.ensemble import cached_scores
+from cli.evaluate_command import scan_files
+from cli.inputs import scan_names
+from model.evaluation import point_metrics
+from model.ghost_regions import RegionGate, angular_step_deg, kept_as_ghosts, region_sizes
+from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, choose
+
+THRESHOLDS = (0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
+GATES = ([None] + [RegionGate(m, near) for m in (100, 300, 1000) for near in (10, 30, 100, None)]
+         + [RegionGate(a, near, "deg2") for a in (10, 20, 30, 50) for near in (30, 100, None)])
+
+
+def gate_name(gate: RegionGate | None) -> str:
+    if gate is None:
+        return "none"
+    unit = "" if gate.unit == "points" else "deg2"
+    return f"{gate.min_size:g}{unit}/" + ("scan" if gate.near_steps is None else f"{gate.near_steps:g}")
+
+
+def removed_masks(points: np.ndarray, scores: np.ndarray, thresholds) -> dict:
+    """{(gate name, threshold): removed mask} for every gate and threshold."""
+    step = angular_step_deg(points)
+    out = {}
+    for t in thresholds:
+        flag = scores >= t
+        where = np.flatnonzero(flag)
+        flagged = np.asarray(points[where, :3], dtype=np.float64)
+        sizes = region_sizes(flagged, step)
+        for gate in GATES:
+            if gate is None:
+                out[("none", t)] = flag
+                continue
+            mask = np.zeros_like(flag)
+            mask[where[kept_as_ghosts(flagged, sizes, gate, step)]] = True
+            out[(gate_name(gate), t)] = mask
+    return out
+
+
+def set_counts(model: Path, directory: Path, cache: Path, thresholds) -> dict:
+    """{(gate, threshold): {"tp", "fp", "fn", "free": {scan: removed %}}} of one set."""
+    files = scan_files([directory])
+    labels, scores = cached_scores(model, directory.name, [directory], cache)
+    counts: dict = {}
+    for path, name, lab, sc in zip(files, scan_names(files), labels, scores):
+        points = np.load(path, mmap_mode="r")
+        for key, mask in removed_masks(points, sc, thresholds).items():
+            c = counts.setdefault(key, {"tp": 0, "fp": 0, "fn": 0, "free": {}})
+            c["tp"] += int((mask & lab).sum())
+            c["fp"] += int((mask & ~lab).sum())
+            c["fn"] += int((~mask & lab).sum())
+            if not lab.any():
+                c["free"][name] = 100.0 * float(mask.mean())
+        print(f"  {directory.name}/{name}", flush=True)
+    return counts
+
+
+def metrics(c: dict) -> dict:
+    tp, fp, fn = c["tp"], c["fp"], c["fn"]
+    p = tp / (tp + fp) if tp + fp else 0.0
+    r = tp / (tp + fn) if tp + fn else 0.0
+    return {"precision": p, "recall": r, "f1": 2 * p * r / (p + r) if p + r else 0.0}
+
+
+def pooled(sets: list[dict], key) -> dict:
+    total = {"tp": 0, "fp": 0, "fn": 0, "free": {}}
+    for s in sets:
+        for k in ("tp", "fp", "fn"):
+            total[k] += s[key][k]
+        total["free"].update(s[key]["free"])
+    return total
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("model", type=Path)
+    parser.add_argument("--val", type=Path, nargs="+", required=True)
+    parser.add_argument("--limit", type=Path, nargs="+", required=True)
+    parser.add_argument("--set", type=Path, nargs="*", default=[])
+    parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    val = [set_counts(args.model, d, args.cache, THRESHOLDS) for d in args.val]
+    limit = [set_counts(args.model, d, args.cache, THRESHOLDS) for d in args.limit]
+    choices = {}
+    for gate in GATES:
+        name = gate_name(gate)
+        rows = []
+        for t in THRESHOLDS:
+            v, free = pooled(val, (name, t)), pooled(limit, (name, t))["free"]
+            rows.append({"threshold": t, "worst_free_removed_percent": max(free.values(), default=0.0), **metrics(v)})
+        chosen = choose(rows, DEFAULT_MAX_REMOVED_PERCENT)
+        choices[name] = {"rows": rows, "chosen": chosen}
+        pick = "refused" if chosen is None else f"{chosen['threshold']:.2f}: val F1 {chosen['f1']:.4f} (P {chosen['precision']:.4f})"
+        print(f"gate {name:>9}: {pick}", flush=True)
+    allowed = {k: v["chosen"] for k, v in choices.items() if v["chosen"] is not None}
+    best = max(allowed, key=lambda k: allowed[k]["f1"])
+    print(f"chosen gate: {best} at {allowed[best]['threshold']:.2f}")
+    held = {}
+    for d in args.set:
+        counts = set_counts(args.model, d, args.cache, THRESHOLDS)
+        held[d.name] = {}
+        for name, ch in allowed.items():
+            c = counts[(name, ch["threshold"])]
+            over = {s: round(p, 3) for s, p in c["free"].items() if p > DEFAULT_MAX_REMOVED_PERCENT}
+            held[d.name][name] = {"threshold": ch["threshold"], **metrics(c), "tp": c["tp"], "fp": c["fp"],
+                                  "fn": c["fn"], "free_scans": len(c["free"]), "free_over_limit": over}
+            m = held[d.name][name]
+            print(f"{d.name:>18} {name:>9} @{ch['threshold']:.2f}: F1 {m['f1']:.4f} P {m['precision']:.4f} "
+                  f"over {len(over)}/{len(c['free'])} {over}", flush=True)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"model": str(args.model), "thresholds": THRESHOLDS,
+                                         "gates": {k: v for k, v in choices.items()}, "chosen_gate": best,
+                                         "held_out": held}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

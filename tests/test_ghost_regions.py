@@ -1,0 +1,87 @@
+"""The region gate: the scanner's step read from a scan, flagged points linked into regions, and
+specks kept in the scan unless a ghost region is near them."""
+import numpy as np
+import pytest
+
+from model.ghost_regions import RegionGate, angular_step_deg, gated, region_sizes
+
+
+def patch(azimuth_deg: float, elevation_deg: float, side: int, step_deg: float, range_m: float) -> np.ndarray:
+    """A side x side grid of returns at `range_m`, one every `step_deg`, its corner at the direction given."""
+    az = np.radians(azimuth_deg + step_deg * np.arange(side))
+    el = np.radians(elevation_deg + step_deg * np.arange(side))
+    a, e = np.meshgrid(az, el)
+    a, e = a.ravel(), e.ravel()
+    return range_m * np.column_stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+
+
+def full_scan(step_deg: float) -> np.ndarray:
+    """Every direction of -40..+60 degrees at one step, the range growing with azimuth (8-20 m)."""
+    az = np.radians(np.arange(-180, 180, step_deg))
+    el = np.radians(np.arange(-40, 60, step_deg))
+    a, e = np.meshgrid(az, el)
+    a, e = a.ravel(), e.ravel()
+    r = 8 + 12 * (a + np.pi) / (2 * np.pi)
+    return r[:, None] * np.column_stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+
+
+@pytest.mark.parametrize("step", [0.2, 0.35, 0.5])
+def test_the_step_is_read_from_the_returns_per_panorama_pixel(step):
+    assert angular_step_deg(full_scan(step)) == pytest.approx(step, rel=0.05)
+
+
+def test_a_region_is_linked_by_direction_and_range_but_not_across_a_range_gap():
+    step = 0.3
+    body = patch(0, 0, 30, step, 20.0)                       # 900 returns at 20 m
+    beside = patch(30 * step + 0.5 * step, 0, 5, step, 20.0)  # touching it, the same range
+    behind = patch(0, 0, 5, step, 30.0)                       # the same directions, 10 m farther
+    sizes = region_sizes(np.concatenate([body, beside, behind]), step)
+    assert set(sizes[:900 + 25]) == {925}
+    assert set(sizes[925:]) == {25}
+
+
+def scan_with(ghost: bool, speck_azimuth: float, step: float = 0.3):
+    """Background returns, an optional 900-return ghost at azimuth 0, and a 16-return speck."""
+    background = patch(-150, -20, 40, step, 12.0)
+    parts = [background]
+    if ghost:
+        parts.append(patch(0, 0, 30, step, 25.0))
+    parts.append(patch(speck_azimuth, 0, 4, step, 25.0))
+    points = np.concatenate(parts)
+    removed = np.zeros(len(points), dtype=bool)
+    removed[len(background):] = True
+    return points, removed
+
+
+def test_a_speck_alone_stays_in_a_scan_without_a_ghost_region():
+    points, removed = scan_with(ghost=False, speck_azimuth=60)
+    out = gated(points, removed, RegionGate(100, None), step_deg=0.3)
+    assert not out.any()
+
+
+def test_a_large_region_goes_and_so_does_a_speck_near_it():
+    points, removed = scan_with(ghost=True, speck_azimuth=30 * 0.3 + 3 * 0.3)   # 3 steps past the ghost's edge
+    out = gated(points, removed, RegionGate(100, 10), step_deg=0.3)
+    np.testing.assert_array_equal(out, removed)
+
+
+def test_a_speck_far_from_the_ghost_stays_unless_the_gate_reads_the_whole_scan():
+    points, removed = scan_with(ghost=True, speck_azimuth=60)
+    near = gated(points, removed, RegionGate(100, 10), step_deg=0.3)
+    assert near[removed].sum() == 900                  # the ghost goes, the speck 50 degrees off stays
+    anywhere = gated(points, removed, RegionGate(100, None), step_deg=0.3)
+    np.testing.assert_array_equal(anywhere, removed)
+
+
+def test_nothing_flagged_gives_nothing_removed_and_the_step_is_estimated_when_not_given():
+    points, removed = scan_with(ghost=True, speck_azimuth=60)
+    assert not gated(points, np.zeros(len(points), bool), RegionGate(100, 10)).any()
+    assert gated(points, removed, RegionGate(100, 10)).sum() >= 900
+
+
+def test_a_gate_in_square_degrees_judges_a_region_by_the_solid_angle_it_covers():
+    # The ghost: 900 returns at 0.3 degrees, 81 square degrees; the speck 16 returns, 1.44.
+    points, removed = scan_with(ghost=True, speck_azimuth=60)
+    out = gated(points, removed, RegionGate(50, 10, "deg2"), step_deg=0.3)
+    assert out[removed].sum() == 900
+    assert not gated(points, removed, RegionGate(100, 10, "deg2"), step_deg=0.3).any()
