@@ -8,9 +8,12 @@
 Every scan is scored once by the model (cached as bench.ensemble caches it); then for each
 threshold its flagged points are linked into regions once, and each gate is applied to them. Per
 gate the threshold is chosen by the validation limit rule (model/threshold_rule.py: best pooled
-validation F1 with every --limit scan within 0.2 %), and the gate of best validation F1 among
-those the rule allows is reported as chosen. The held-out sets are scored at each gate's own
-threshold: pooled P / R / F1 and, for their reflector-free scans, the ones over 0.2 %.
+validation F1 with every --limit scan within 0.2 %). Among the gates whose validation F1 there is
+within F1_TIE of the best, the one whose worst --limit scan loses least is chosen (then the higher
+F1, then a gate in square degrees, whose meaning does not change with the scanner's step, then the
+first in GATES): F1 differences of a few 1e-4 are noise, and the gate is there for the
+reflector-free scans. The held-out sets are scored at each gate's own threshold: pooled P / R / F1
+and, for their reflector-free scans, the ones over 0.2 %.
 """
 from __future__ import annotations
 
@@ -24,12 +27,16 @@ from bench.ensemble import cached_scores
 from cli.evaluate_command import scan_files
 from cli.inputs import scan_names
 from model.evaluation import point_metrics
-from model.ghost_regions import RegionGate, angular_step_deg, kept_as_ghosts, region_sizes
+from model.config import RegionGate
+from model.ghost_regions import angular_step_deg, kept_as_ghosts, region_sizes
 from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, choose
 
+F1_TIE = 0.0005
 THRESHOLDS = (0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
-GATES = ([None] + [RegionGate(m, near) for m in (100, 300, 1000) for near in (10, 30, 100, None)]
-         + [RegionGate(a, near, "deg2") for a in (10, 20, 30, 50) for near in (30, 100, None)])
+# The family measured in docs/RESULTS.md ("The region gate"): sizes in returns and in square degrees.
+GATES = ([None] + [RegionGate(min_size=m, near_steps=near, unit="points") for m in (100, 300, 1000)
+                   for near in (10, 30, 100, None)]
+         + [RegionGate(min_size=a, near_steps=near, unit="deg2") for a in (10, 20, 30, 50) for near in (30, 100, None)])
 
 
 def gate_name(gate: RegionGate | None) -> str:
@@ -92,6 +99,15 @@ def pooled(sets: list[dict], key) -> dict:
     return total
 
 
+def choose_gate(allowed: dict[str, dict]) -> str:
+    """The gate of least worst limit-scan loss among those within F1_TIE of the best validation F1
+    (`allowed`: gate name -> its rule-chosen row, in GATES order)."""
+    best_f1 = max(row["f1"] for row in allowed.values())
+    near_best = [name for name, row in allowed.items() if row["f1"] >= best_f1 - F1_TIE]
+    return min(near_best, key=lambda name: (allowed[name]["worst_free_removed_percent"], -allowed[name]["f1"],
+                                            "deg2" not in name, near_best.index(name)))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("model", type=Path)
@@ -115,7 +131,7 @@ def main() -> None:
         pick = "refused" if chosen is None else f"{chosen['threshold']:.2f}: val F1 {chosen['f1']:.4f} (P {chosen['precision']:.4f})"
         print(f"gate {name:>9}: {pick}", flush=True)
     allowed = {k: v["chosen"] for k, v in choices.items() if v["chosen"] is not None}
-    best = max(allowed, key=lambda k: allowed[k]["f1"])
+    best = choose_gate(allowed)
     print(f"chosen gate: {best} at {allowed[best]['threshold']:.2f}")
     held = {}
     for d in args.set:

@@ -68,6 +68,10 @@ def register(subparsers) -> None:
                         help="judge by geometry alone, ignoring the scan's intensity (by default a model "
                              "with an intensity vote reads it where the file has one: its own field, or "
                              "NAME.intensity.npy beside an .npy)")
+    parser.add_argument("--no-region-gate", action="store_true",
+                        help="remove every point at or above the threshold (by default a point goes only as part "
+                             "of a ghost region: a scan whose flagged points form none, as a scan without "
+                             "reflectors, keeps them; docs/RESULTS.md, \"The region gate\")")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
     parser.add_argument("--report", type=Path, help="JSON report: counts, seconds per stage, model, threshold")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
@@ -122,10 +126,14 @@ def run(args: argparse.Namespace) -> int:
     stations = scan.station_list()
     say(f"{len(scan):,} points" + (f" in {len(stations)} stations" if len(stations) > 1 else ""))
     origin = args.origin if args.origin is not None else sidecar_origin(args.input)
-    result = clean_scan(scan, bundle, origin, args.threshold, progress=say, use_intensity=not args.no_intensity)
+    result = clean_scan(scan, bundle, origin, args.threshold, progress=say, use_intensity=not args.no_intensity,
+                        region_gate=not args.no_region_gate)
     bundle = bundle.ready()
     if result.intensity_used:
         say("the scan's intensity was read (--no-intensity: geometry alone)")
+    if result.region_gate_kept:
+        say(f"kept {result.region_gate_kept:,} points scored at or above the threshold: they form no ghost region "
+            "(--no-region-gate: remove them)")
     for warning in result.warnings:
         say(f"warning: {warning}")
     say(f"writing {args.output.name}")
@@ -151,6 +159,9 @@ def run(args: argparse.Namespace) -> int:
             "points_out": len(scan) if args.mark else len(scan) - result.removed,
             "points_at_origin_kept": result.dropped_zero_range,
             "points_outside_band_kept": result.outside_band,
+            "points_kept_by_region_gate": result.region_gate_kept,
+            "region_gate": None if args.no_region_gate or bundle.pipeline.region_gate is None
+            else bundle.pipeline.region_gate.describe(),
             "threshold": result.threshold, "rule": bundle.pipeline.unprojection, "origin": None if origin is None else list(origin),
             "intensity_used": result.intensity_used,
             "stations": result.stations,

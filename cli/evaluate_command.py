@@ -39,6 +39,10 @@ def register(subparsers) -> None:
                         help="score the model by geometry alone, ignoring the scans' intensity (by default a "
                              "model with an intensity vote reads it where a file has one: its own field, or "
                              "NAME.intensity.npy beside an .npy)")
+    parser.add_argument("--no-region-gate", action="store_true",
+                        help="score every point at or above the threshold as removed, as `vpr clean "
+                             "--no-region-gate` does (by default the model's region gate keeps points that form no "
+                             "ghost region, as `vpr clean` does)")
     parser.set_defaults(func=run)
 
 
@@ -50,11 +54,12 @@ def scan_files(inputs: list[Path]) -> list[Path]:
 
 
 def station_scores(scan, methods: list[str], bundle, origin=None,
-                   intensity: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray], list[str]]:
+                   intensity: np.ndarray | None = None,
+                   gate_threshold: float | None = None) -> tuple[np.ndarray, dict[str, np.ndarray], list[str]]:
     """Labels and every method's scores of the points some station saw, each station in its own
     sensor frame (an E57 or PTX with several scans is several projections; a station without a
     pose is taken from `origin`), and the warnings of model.clean.station_points. `intensity`:
-    the file's, for a model with an intensity vote."""
+    the file's, for a model with an intensity vote; `gate_threshold`: as model.method_scores."""
     from model.clean import station_points
     from model.elevation_band import outside_band_warning
     from model.method_scores import judged_mask, method_scores
@@ -72,7 +77,7 @@ def station_scores(scan, methods: list[str], bundle, origin=None,
         if inside is not None:
             warnings.append(outside_band_warning(int((~inside).sum()), len(local), bundle.pipeline.elevation_band_deg))
         for method, values in method_scores(local, station_labels, methods, bundle, station_intensity,
-                                            inside).items():
+                                            inside, gate_threshold).items():
             scores[method].append(values)
     return np.concatenate(labels), {m: np.concatenate(v) for m, v in scores.items()}, warnings
 
@@ -133,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         if usable(intensity):
             read_intensity.append(name)
         labels, scores, scan_warnings = station_scores(scan, methods, bundle, args.origin if origin is None else origin,
-                                                       intensity)
+                                                       intensity, None if args.no_region_gate else threshold)
         for warning in scan_warnings:
             print(f"warning: {name}: {warning}", file=sys.stderr, flush=True)
         if scan_warnings:
@@ -148,7 +153,11 @@ def run(args: argparse.Namespace) -> int:
     labels = np.concatenate(pooled_labels)
     result = {"threshold": threshold, "model": None if bundle is None else {"name": bundle.name, "sha256": bundle.sha256},
               "pooled": {}, "per_scan": per_scan, "pr_curve": {}, "warnings": warnings,
-              "intensity_read": read_intensity}
+              "intensity_read": read_intensity,
+              "region_gate": None if bundle is None or args.no_region_gate or bundle.pipeline.region_gate is None
+              else {"gate": bundle.pipeline.region_gate.describe(), "applied_at": threshold,
+                    "note": "the model's scores are gated at this threshold; the PR curve's other points are not "
+                            "gated at their own"}}
     for method in methods:
         scores = np.concatenate(pooled_scores[method])
         result["pooled"][method] = point_metrics(labels, scores >= threshold)

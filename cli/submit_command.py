@@ -62,6 +62,9 @@ def register(subparsers) -> None:
                         help="probability at or above which a point is removed (default: the model's)")
     parser.add_argument("--no-intensity", action="store_true",
                         help="the job judges by geometry alone, ignoring the scan's intensity (job option intensity: false)")
+    parser.add_argument("--no-region-gate", action="store_true",
+                        help="the job removes every point at or above the threshold, in a ghost region or not "
+                             "(job option region_gate: false)")
     parser.add_argument("--webhook", metavar="URL", help="URL the service POSTs the finished job to")
     parser.add_argument("--poll", type=float, default=1.0, metavar="SECONDS",
                         help="seconds between status checks (default 1)")
@@ -87,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
             options = {"threshold": args.threshold} if args.threshold is not None else {}
             if args.no_intensity:
                 options["intensity"] = False
+            if args.no_region_gate:
+                options["region_gate"] = False
             job = api.create_job(scan["id"], options, args.webhook)
             job_id = job["id"]
             if not (args.wait or args.out):

@@ -35,6 +35,9 @@ class CleanResult:
     intensity_used: bool = False   # whether the intensity vote judged the points (model/vote.py)
     # Points outside the elevations the model was trained on: kept, unjudged (model/elevation_band.py).
     outside_band: int = 0
+    # Points at or above the threshold that the region gate kept: part of no ghost region
+    # (model/ghost_regions.py); their scores were set just below the threshold.
+    region_gate_kept: int = 0
 
     @property
     def removed(self) -> int:
@@ -43,10 +46,12 @@ class CleanResult:
 
 def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0),
                  threshold: float | None = None, progress: Callable[[str], None] | None = None,
-                 intensity: np.ndarray | None = None) -> CleanResult:
+                 intensity: np.ndarray | None = None, region_gate: bool = True) -> CleanResult:
     """Scores and labels every point of a scan whose sensor stood at `origin`; `intensity` (one
     value a point, any scale) lets a model with an intensity vote read it. Points outside the
-    elevations the model was trained on get score 0 and stay (CleanResult.outside_band)."""
+    elevations the model was trained on get score 0 and stay (CleanResult.outside_band).
+    `region_gate`: apply the model's region gate, where it has one (False: every point at or
+    above the threshold goes)."""
     points = check_points(points)
     origin = np.asarray(origin, dtype=np.float64)
     # Subtracting a zero origin would copy the whole cloud (240 MB at 10M points) for nothing.
@@ -56,10 +61,10 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     band = bundle.preparation.elevation_band_deg
     inside = inside_band(local, band)
     if inside is None:
-        result = _clean_judged(local, bundle, threshold, progress, intensity)
+        result = _clean_judged(local, bundle, threshold, progress, intensity, region_gate)
     else:
         judged = _clean_judged(local[inside], bundle, threshold, progress,
-                               None if intensity is None else np.asarray(intensity)[inside])
+                               None if intensity is None else np.asarray(intensity)[inside], region_gate)
         result = replace(judged, scores=np.zeros(len(local), np.float32), labels=np.zeros(len(local), np.uint8),
                          outside_band=int(len(local) - inside.sum()))
         result.scores[inside], result.labels[inside] = judged.scores, judged.labels
@@ -68,7 +73,8 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
 
 
 def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float | None,
-                  progress: Callable[[str], None] | None, intensity: np.ndarray | None) -> CleanResult:
+                  progress: Callable[[str], None] | None, intensity: np.ndarray | None,
+                  region_gate: bool = True) -> CleanResult:
     """clean_points on the points the model judges, already in the sensor frame."""
     timings: dict[str, float] = {}
     say = progress or (lambda message: None)
@@ -89,6 +95,16 @@ def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float | Non
     scores = score_points(bundle, prepared, prob, cell_feats, rank=rank)
     t2 = time.perf_counter()
     timings.update(inference=t1 - t0, unprojection=t2 - t1)
+    gate = bundle.pipeline.region_gate if region_gate else None
+    gate_kept = 0
+    if gate is not None:
+        from model.ghost_regions import gate_scores, step_from_counts   # scipy's graph modules: only here
+
+        say("keeping what forms no ghost region")
+        # The map's returns per pixel give the scanner's step without a second projection.
+        step = step_from_counts(prepared.layer_map.count)
+        scores, gate_kept = gate_scores(local, scores, threshold, gate, step)
+        timings["region_gate"] = time.perf_counter() - t2
     labels = (scores >= threshold).astype(np.uint8)
     warnings = []
     if bundle.pipeline.unprojection in ("refined", "voted") and threshold < REFINE_GATE:
@@ -96,7 +112,7 @@ def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float | Non
                         "neighbourhood has no cell at the gate are judged by cell probabilities, not by the head")
     return CleanResult(scores=scores, labels=labels, threshold=threshold,
                        dropped_zero_range=prepared.layer_map.projection.dropped, seconds=timings, warnings=warnings,
-                       intensity_used=reads_intensity(bundle, rank))
+                       intensity_used=reads_intensity(bundle, rank), region_gate_kept=gate_kept)
 
 
 # A sensor origin this far from the points' centroid means a georeferenced file whose origin was
@@ -138,7 +154,7 @@ def far_from_origin(points: np.ndarray) -> str | None:
 
 def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, threshold: float | None = None,
                   progress: Callable[[str], None] | None = None,
-                  intensity: np.ndarray | None = None) -> CleanResult:
+                  intensity: np.ndarray | None = None, region_gate: bool = True) -> CleanResult:
     """Scores and labels of one station's points (in Station.index order), in its sensor frame.
     The service runs one of these per station (one task each) and joins them with
     join_station_results. `intensity`: the file's, in its point order (scan_io.intensity), or
@@ -151,11 +167,13 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
     else:
         local, warnings = station_points(scan, station, origin)
         station_intensity = None if intensity is None else intensity[station.index]
-        result = clean_points(local, bundle, threshold=threshold, progress=progress, intensity=station_intensity)
+        result = clean_points(local, bundle, threshold=threshold, progress=progress, intensity=station_intensity,
+                              region_gate=region_gate)
         result.warnings = warnings + result.warnings
     result.stations = [{"name": station.name or f"station {station_index}", "points": int(len(station.index)),
                         "removed": result.removed, "pose_known": bool(station.pose_known),
                         "intensity_used": result.intensity_used, "outside_band": result.outside_band,
+                        "region_gate_kept": result.region_gate_kept,
                         "seconds": time.perf_counter() - started}]
     return result
 
@@ -184,15 +202,17 @@ def join_station_results(scan, results: list[CleanResult]) -> CleanResult:
                        dropped_zero_range=sum(r.dropped_zero_range for r in results), seconds=seconds,
                        stations=per_station, warnings=warnings,
                        intensity_used=any(r.intensity_used for r in results),
-                       outside_band=sum(r.outside_band for r in results))
+                       outside_band=sum(r.outside_band for r in results),
+                       region_gate_kept=sum(r.region_gate_kept for r in results))
 
 
 def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None = None,
-               progress: Callable[[str], None] | None = None, use_intensity: bool = True) -> CleanResult:
+               progress: Callable[[str], None] | None = None, use_intensity: bool = True,
+               region_gate: bool = True) -> CleanResult:
     """The method on every station of a scan file, each from its own sensor position; scores and
     labels in the file's point order. Warnings (a georeferenced file cleaned from (0, 0, 0)) also
     go to scan.info["warnings"] for the report. `use_intensity`: read the file's intensity where
-    the model has an intensity vote (False: geometry alone)."""
+    the model has an intensity vote (False: geometry alone). `region_gate`: as clean_points."""
     say = progress or (lambda message: None)
     stations = scan.station_list()
     intensity = file_intensity(scan, bundle) if use_intensity else None
@@ -201,7 +221,7 @@ def clean_scan(scan, bundle: ModelBundle, origin=None, threshold: float | None =
         if len(stations) > 1:
             say(f"station {number + 1} of {len(stations)}: {station.name or number} "
                 f"({len(station.index):,} points)")
-        results.append(clean_station(scan, number, bundle, origin, threshold, progress, intensity))
+        results.append(clean_station(scan, number, bundle, origin, threshold, progress, intensity, region_gate))
     result = join_station_results(scan, results)
     known = scan.info.setdefault("warnings", [])
     known += [w for w in result.warnings if w not in known]

@@ -3,9 +3,27 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from model.ray_paths import PathConfig
+
+
+class RegionGate(BaseModel):
+    """Which flagged points make a ghost region (model/ghost_regions.py): regions of at least
+    `min_size`, and smaller ones within `near_steps` of such a region or, with None, anywhere in a
+    scan that has one."""
+    model_config = ConfigDict(frozen=True)
+
+    min_size: float = Field(gt=0.0)
+    # "points": returns in the region; "deg2": the solid angle it covers (returns x step squared),
+    # the same for one ghost whether the scanner sampled it at 0.15 or at 0.5 degrees.
+    unit: Literal["points", "deg2"] = "deg2"
+    near_steps: float | None = Field(None, gt=0.0)
+
+    def describe(self) -> str:
+        unit = "points" if self.unit == "points" else "square degrees"
+        near = "anywhere in a scan with one" if self.near_steps is None else f"within {self.near_steps:g} steps of one"
+        return f"regions of {self.min_size:g} {unit} or more, smaller ones {near}"
 
 
 class PipelineConfig(BaseModel):
@@ -37,6 +55,10 @@ class PipelineConfig(BaseModel):
     # the whole sphere.
     elevation_band_deg: tuple[float, float] | None = Field(
         None, description="lowest and highest elevation judged, degrees; None: all")
+    # A point at or above the threshold is removed only as part of a ghost region
+    # (model/ghost_regions.py; docs/RESULTS.md, "The region gate"). None: every such point goes
+    # (model files from before it, and the ablations).
+    region_gate: RegionGate | None = Field(None, description="what makes a ghost region; None: no gate")
 
     @property
     def farthest_layer_distance(self) -> float:

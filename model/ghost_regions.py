@@ -5,52 +5,65 @@ one region, hundreds to hundreds of thousands of returns, neighbours of each oth
 scanner's angular step and at about the same range. The real points a model wrongly removes in a
 scan with no reflector at all come in specks: a few to a hundred returns at the edge of a pole or
 a column, the far street seen past it (docs/RESULTS.md, "Real streets seen past poles"). So the
-points the scores flag are linked into regions (two flagged points are neighbours when their
-directions lie within REGION_LINK_STEPS of the scanner's step and their ranges within
-REGION_RANGE_SHARE of each other), and a region of fewer than `min_points` points stays in the
-scan unless it lies within `near_steps` of a region that large: a ghost's fringe beside its body
-goes with it, a speck alone stays.
+points the scores flag are linked into regions (binned by direction, in cells of a few of the
+scanner's steps, and by range; points in adjacent cells are neighbours), and a region smaller than the gate's size (model.config.
+RegionGate: returns, or square degrees of the scanner's view) stays in the scan unless it lies
+within `near_steps` of a region that large, or, with no `near_steps`, unless the scan has one at
+all: a ghost's fringe goes with its body, a speck in a scan with no ghost region stays.
 
-The scanner's step is read from the scan itself (angular_step_deg): the returns per pixel of a
-coarse panorama, so it needs nothing the file may not have.
+The scanner's step is read from the scan itself (angular_step_deg, step_from_counts): the returns
+per pixel of a coarse panorama, so it needs nothing the file may not have.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from scipy.spatial import cKDTree   # kept_as_ghosts' `near_steps`
 
-REGION_LINK_STEPS = 2.5
+from model.config import RegionGate
+
+# Flagged points are binned in cells of REGION_CELL_STEPS of the scanner's step in elevation and
+# azimuth and REGION_RANGE_SHARE in range (log); points in the same or adjacent cells are linked.
+# Two neighbouring returns of one surface (one step apart, nearly the same range) always are; two
+# returns more than 2 x REGION_CELL_STEPS apart never. A grid and not a tree: at 10M points a
+# scan's flagged million took 4.5 s to link by their nearest neighbours, 0.2-0.3 s by cells.
+REGION_CELL_STEPS = 2.0
 REGION_RANGE_SHARE = 0.05
-# Neighbours looked at per flagged point: a radius graph would list every pair (tens per point on
-# a dense ghost); the nearest few within the radius link the same regions at a bounded cost.
-LINK_NEIGHBOURS = 8
+# The neighbour offsets of a cell (elevation, azimuth, range) that link it: half of the 26, the
+# other half being the same pairs seen from the other cell.
+_FORWARD = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) > (0, 0, 0)]
 # The panorama the step is read from: 1.4-degree pixels hold tens of returns at any real step.
 STEP_PANORAMA = (128, 256)
 
 
-@dataclass(frozen=True)
-class RegionGate:
-    min_size: float
-    near_steps: float | None     # None: a scan keeps its specks only where it has a large region at all
-    # "points": returns in the region; "deg2": the solid angle it covers (returns x step squared),
-    # the same for one ghost whether the scanner sampled it at 0.15 or at 0.5 degrees.
-    unit: str = "points"
+def is_large(sizes: np.ndarray, step_deg: float, gate: RegionGate) -> np.ndarray:
+    """Per flagged point, whether its region is as large as the gate asks."""
+    return (sizes * step_deg ** 2 if gate.unit == "deg2" else sizes) >= gate.min_size
 
-    def large(self, sizes: np.ndarray, step_deg: float) -> np.ndarray:
-        return (sizes * step_deg ** 2 if self.unit == "deg2" else sizes) >= self.min_size
 
-    def describe(self) -> str:
-        near = "anywhere in the scan" if self.near_steps is None else f"within {self.near_steps:g} steps"
-        unit = "points" if self.unit == "points" else "square degrees"
-        return f"regions of >= {self.min_size:g} {unit}, smaller ones {near} of one"
+def step_from_counts(counts: np.ndarray) -> float:
+    """The scanner's angular step from the returns per pixel of an equirectangular panorama
+    ((rows, cols), rows spanning 180 degrees; model.projection.LayerMap.count is one)."""
+    rows = counts.shape[0]
+    # Pixels inside the scanned area (their four neighbours have returns too), so that the edges of
+    # the field of view and of the sky do not count; their mean, because at coarse steps a pixel
+    # holds a whole number of rows and columns (2 or 3 at 0.5 degrees) and the median is one of
+    # them; returns beyond 1.5 x the median (several echoes through glass) left out.
+    occupied = counts > 0
+    if not occupied.any():
+        return 180.0 / rows
+    inside = occupied.copy()
+    inside[1:-1] &= occupied[:-2] & occupied[2:]
+    inside &= np.roll(occupied, 1, axis=1) & np.roll(occupied, -1, axis=1)
+    per_pixel = counts[inside] if inside.any() else counts[occupied]
+    per_pixel = per_pixel[per_pixel <= 1.5 * np.median(per_pixel)]
+    return float(180.0 / rows / np.sqrt(per_pixel.mean()))
 
 
 def angular_step_deg(points: np.ndarray) -> float:
-    """The scanner's angular step, from the mean number of returns per pixel of a coarse panorama."""
+    """The scanner's angular step, from the mean number of returns per pixel of a coarse panorama
+    (within 2.5 % of the true step on 92 ray-traced scans of 0.15-0.5 degrees)."""
     rows, cols = STEP_PANORAMA
     xyz = np.asarray(points[:, :3], dtype=np.float64)
     rng = np.linalg.norm(xyz, axis=1)
@@ -62,28 +75,22 @@ def angular_step_deg(points: np.ndarray) -> float:
     elevation = np.arcsin(np.clip(xyz[:, 2] / rng, -1.0, 1.0))
     col = np.clip(((azimuth + np.pi) / (2 * np.pi) * cols).astype(np.int64), 0, cols - 1)
     row = np.clip(((np.pi / 2 - elevation) / np.pi * rows).astype(np.int64), 0, rows - 1)
-    counts = np.bincount(row * cols + col, minlength=rows * cols).reshape(rows, cols)
-    # Pixels inside the scanned area (their four neighbours have returns too), so that the edges of
-    # the field of view and of the sky do not count; their mean, because at coarse steps a pixel
-    # holds a whole number of rows and columns (2 or 3 at 0.5 degrees) and the median is one of
-    # them; returns beyond 1.5 x the median (several echoes through glass) left out.
-    occupied = counts > 0
-    inside = occupied.copy()
-    inside[1:-1] &= occupied[:-2] & occupied[2:]
-    inside &= np.roll(occupied, 1, axis=1) & np.roll(occupied, -1, axis=1)
-    per_pixel = counts[inside] if inside.any() else counts[occupied]
-    per_pixel = per_pixel[per_pixel <= 1.5 * np.median(per_pixel)]
-    return float(180.0 / rows / np.sqrt(per_pixel.mean()))
+    return step_from_counts(np.bincount(row * cols + col, minlength=rows * cols).reshape(rows, cols))
 
 
-def region_coordinates(points: np.ndarray, step_deg: float) -> np.ndarray:
-    """(N, 4): the direction in units of the step, and the log range scaled so that a range share
-    of REGION_RANGE_SHARE is as far as REGION_LINK_STEPS of angle."""
+def region_cells(points: np.ndarray, step_deg: float) -> tuple[np.ndarray, int]:
+    """Each point's cell (elevation row, azimuth column, log-range bin) and the number of azimuth
+    columns (the azimuth wraps around)."""
     xyz = np.asarray(points[:, :3], dtype=np.float64)
     rng = np.maximum(np.linalg.norm(xyz, axis=1), 1e-6)
-    directions = xyz / rng[:, None] / np.radians(step_deg)
-    log_range = np.log(rng) * (REGION_LINK_STEPS / REGION_RANGE_SHARE)
-    return np.column_stack([directions, log_range])
+    cell = np.radians(step_deg * REGION_CELL_STEPS)
+    columns = max(1, int(np.ceil(2 * np.pi / cell)))
+    # Columns of one width at every elevation: nearer the zenith a column spans less true angle,
+    # so neighbours there are linked across more of them, never fewer.
+    col = np.minimum(((np.arctan2(xyz[:, 1], xyz[:, 0]) + np.pi) / cell).astype(np.int64), columns - 1)
+    row = ((np.arcsin(np.clip(xyz[:, 2] / rng, -1.0, 1.0)) + np.pi / 2) / cell).astype(np.int64)
+    depth = np.floor(np.log(rng) / REGION_RANGE_SHARE).astype(np.int64)
+    return np.column_stack([row, col, depth - depth.min()]), columns
 
 
 def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
@@ -91,21 +98,36 @@ def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    coords = region_coordinates(points, step_deg)
-    k = min(LINK_NEIGHBOURS + 1, n)
-    dist, idx = cKDTree(coords).query(coords, k=k, distance_upper_bound=REGION_LINK_STEPS)
-    dist, idx = dist.reshape(n, k), idx.reshape(n, k)
-    linked = np.isfinite(dist)
-    rows = np.repeat(np.arange(n), k)[linked.ravel()]
-    cols = idx.ravel()[linked.ravel()]
-    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
+    cells, columns = region_cells(points, step_deg)
+    depth_span = int(cells[:, 2].max()) + 3
+
+    def key(row, col, depth):
+        return (row * columns + col) * depth_span + depth
+
+    # Rows and depths shifted by one so that a neighbour one below the lowest stays non-negative.
+    row, col, depth = cells[:, 0] + 1, cells[:, 1], cells[:, 2] + 1
+    unique, point_cell, per_cell = np.unique(key(row, col, depth), return_inverse=True, return_counts=True)
+    ur = unique // depth_span // columns
+    uc = unique // depth_span % columns
+    ud = unique % depth_span
+    sources, targets = [], []
+    for dr, dc, dd in _FORWARD:
+        wanted = key(ur + dr, (uc + dc) % columns, ud + dd)
+        at = np.minimum(np.searchsorted(unique, wanted), len(unique) - 1)
+        hit = unique[at] == wanted
+        sources.append(np.flatnonzero(hit))
+        targets.append(at[hit])
+    src, dst = np.concatenate(sources), np.concatenate(targets)
+    m = len(unique)
+    graph = coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
     _, region = connected_components(graph, directed=False)
-    return np.bincount(region)[region]
+    region_points = np.bincount(region, weights=per_cell).astype(np.int64)
+    return region_points[region[point_cell.ravel()]]
 
 
 def kept_as_ghosts(flagged: np.ndarray, sizes: np.ndarray, gate: RegionGate, step_deg: float) -> np.ndarray:
     """Which of the flagged points (their coordinates and region sizes) the gate lets go."""
-    large = gate.large(sizes, step_deg)
+    large = is_large(sizes, step_deg, gate)
     small = ~large
     keep = large.copy()
     if large.any() and small.any():
@@ -131,3 +153,19 @@ def gated(points: np.ndarray, removed: np.ndarray, gate: RegionGate, step_deg: f
     flagged = np.asarray(points[where, :3], dtype=np.float64)
     out[where[kept_as_ghosts(flagged, region_sizes(flagged, step), gate, step)]] = True
     return out
+
+
+def gate_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: RegionGate,
+                step_deg: float | None = None) -> tuple[np.ndarray, int]:
+    """The scores with the gate applied at `threshold`: a point the gate keeps gets the largest
+    score below the threshold, so that `scores >= threshold` is what the gate removes. Returns
+    the scores (a copy where any changed) and how many points the gate kept. `step_deg`: the
+    scanner's step where the caller has it (step_from_counts of the map), else read here."""
+    flagged = scores >= threshold
+    removed = gated(points, flagged, gate, step_deg)
+    kept = flagged & ~removed
+    count = int(kept.sum())
+    if count:
+        scores = scores.copy()
+        scores[kept] = np.nextafter(np.float32(threshold), np.float32(0)).astype(scores.dtype)
+    return scores, count

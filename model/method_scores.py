@@ -19,11 +19,13 @@ def judged_mask(points: np.ndarray, bundle: ModelBundle) -> np.ndarray | None:
 
 def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
                   bundle: ModelBundle | None, intensity: np.ndarray | None = None,
-                  inside=_UNCHECKED) -> dict[str, np.ndarray]:
+                  inside=_UNCHECKED, gate_threshold: float | None = None) -> dict[str, np.ndarray]:
     """Scores of every method on one scan; the model runs once for all its unprojection rules.
     `labels` are used only by the ceilings (perfect cell labels, unprojected); `intensity` (input
     order) only by a model's intensity vote; `inside`: judged_mask(points, bundle) where the
-    caller has it already (the check is ~0.3 s at 10M points)."""
+    caller has it already (the check is ~0.3 s at 10M points). `gate_threshold`: the "model"
+    scores with the model's region gate applied at this threshold, as `vpr clean` removes them
+    (model/ghost_regions.py); None: as the rule gives them."""
     from model.baselines.outlier_filters import radius_scores, statistical_scores
     from model.baselines.symmetry import symmetry_scores
 
@@ -54,6 +56,12 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
             rank = sorted_rank(prepared, judged[2]) if bundle.reads_intensity() else None
             scores = scores_by_rule(bundle, prepared, prob, cell_feats, list(rules.values()), rank)
             model_out.update({method: scores[rule] for method, rule in rules.items()})
+            gate = bundle.pipeline.region_gate
+            if "model" in model_out and gate is not None and gate_threshold is not None:
+                from model.ghost_regions import gate_scores, step_from_counts
+
+                step = step_from_counts(prepared.layer_map.count)
+                model_out["model"] = gate_scores(judged[0], model_out["model"], gate_threshold, gate, step)[0]
         for method, scores in model_out.items():
             out[method] = scores if inside is None else _scattered(scores, inside)
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}

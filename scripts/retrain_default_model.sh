@@ -13,7 +13,8 @@
 # 10: v13's network twice as wide, trained on stage 9's scans and high halls, and its heads anew:
 # vpr-cpu-v26 (the default before v31). Then stage 11, an intensity head and its intensity vote on
 # v26: vpr-cpu-v31 (the default before v37). Then stage 12, a range floor for v31's heads, no
-# weight changed: vpr-cpu-v37, the default. About 10 h on 2 CPU cores.
+# weight changed: vpr-cpu-v37 (the default before v43). Then stage 13, the region gate, no weight
+# changed: vpr-cpu-v43, the default. About 10 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -220,4 +221,11 @@ PYTHONPATH=. .venv/bin/python scripts/set_head_min_range.py "$RUNS/cpu_v31.pt" -
     --min-range 2.0 --name vpr-cpu-v37
 PYTHONPATH=. .venv/bin/python scripts/select_threshold.py "$RUNS/cpu_v37.pt" --val $VAL9 --reflector-free \
     "$DATA/bare_val" "$DATA/bare_val_narrow" "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow"
-cp "$RUNS/cpu_v37.pt" model/weights/default.pt
+# Stage 13: a point goes only as part of a ghost region (docs/RESULTS.md, "The region gate"):
+# bench.region_gate chooses the gate and its threshold on the same sets (prints the table: 30
+# square degrees, anywhere in the scan, at 0.35); vpr-cpu-v43, the default.
+.venv/bin/python -m bench.region_gate "$RUNS/cpu_v37.pt" --val $VAL9 --limit "$DATA/bare_val" "$DATA/bare_val_narrow" \
+    "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow" --cache "$RUNS/region_gate_scores"
+PYTHONPATH=. .venv/bin/python scripts/set_region_gate.py "$RUNS/cpu_v37.pt" -o "$RUNS/cpu_v43.pt" \
+    --min-size 30 --unit deg2 --name vpr-cpu-v43
+cp "$RUNS/cpu_v43.pt" model/weights/default.pt

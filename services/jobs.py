@@ -31,6 +31,9 @@ class JobOptions(BaseModel):
     mark: bool = False
     intensity: bool = Field(True, description="read the scan's intensity where the model has an intensity vote "
                                               "(false: geometry alone, as `vpr clean --no-intensity`)")
+    region_gate: bool = Field(True, description="remove a point only as part of a ghost region, where the model has "
+                                                "a region gate (false: every point at or above the threshold, as "
+                                                "`vpr clean --no-region-gate`)")
 
     @field_validator("origin")
     @classmethod

@@ -152,23 +152,52 @@ def test_clean_with_another_unprojection_rule(tmp_path, plumbing_model):
     assert result.returncode == 2 and "no vote head" in result.stderr, result.stderr
 
 
-def test_the_default_model_reads_the_intensity_beside_an_npy_unless_told_not_to(tmp_path):
+def street_npy_with_intensity(tmp_path, kind: str, seed: int, step_deg: float):
+    """A ray-traced scan as a 3DRN .npy with NAME.intensity.npy beside it."""
     from model.synth import ScannerParams, generate_scan
 
-    synth = generate_scan("street", 7002, ScannerParams(step_deg=0.5), randomize_scanner=False)
+    synth = generate_scan(kind, seed, ScannerParams(step_deg=step_deg), randomize_scanner=False)
     scan = tmp_path / "street.npy"
     np.save(scan, synth.points.astype(np.float32))
     np.save(tmp_path / "street.intensity.npy", synth.intensity.astype(np.float32))
-    reports = {}
-    for flag in ([], ["--no-intensity"]):
-        report, scores = tmp_path / f"r{len(flag)}.json", tmp_path / f"s{len(flag)}.npy"
-        result = run_vpr("clean", scan, "-o", tmp_path / "out.npy", "--report", report, "--scores-out", scores, *flag)
+    return scan
+
+
+def clean_with_and_without(tmp_path, scan, flag: str, output: str) -> dict:
+    """{flag given: (report, the --OUTPUT-out array, stderr)} of `vpr clean` run without and with `flag`."""
+    runs = {}
+    for extra in ([], [flag]):
+        report, array = tmp_path / f"r{len(extra)}.json", tmp_path / f"a{len(extra)}.npy"
+        result = run_vpr("clean", scan, "-o", tmp_path / "out.npy", "--report", report, f"--{output}-out", array, *extra)
         assert result.returncode == 0, result.stderr
-        reports[bool(flag)] = (json.loads(report.read_text()), np.load(scores))
-    (with_intensity, scores_with), (geometry, scores_without) = reports[False], reports[True]
+        runs[bool(extra)] = (json.loads(report.read_text()), np.load(array), result.stderr)
+    return runs
+
+
+def test_the_default_model_reads_the_intensity_beside_an_npy_unless_told_not_to(tmp_path):
+    scan = street_npy_with_intensity(tmp_path, "street", 7002, 0.5)
+    reports = clean_with_and_without(tmp_path, scan, "--no-intensity", "scores")
+    (with_intensity, scores_with, _), (geometry, scores_without, _) = reports[False], reports[True]
     assert with_intensity["intensity_used"] and not geometry["intensity_used"]
     assert with_intensity["stations"][0]["intensity_used"]
     assert not np.array_equal(scores_with, scores_without)
+
+
+def test_a_scan_without_reflectors_keeps_its_flagged_specks_unless_the_gate_is_turned_off(tmp_path):
+    """The default model's region gate: a mirror-symmetric street without glass, whose scores put
+    a few hundred points at or above the threshold in specks (docs/RESULTS.md, "The region gate")."""
+    scan = street_npy_with_intensity(tmp_path, "symmetric", 7010, 0.4)
+    runs = clean_with_and_without(tmp_path, scan, "--no-region-gate", "labels")
+    (gated, gated_labels, gated_log), (ungated, ungated_labels, _) = runs[False], runs[True]
+    gated_labels, ungated_labels = gated_labels.astype(bool), ungated_labels.astype(bool)
+    assert ungated["points_removed"] > 0 and ungated["points_kept_by_region_gate"] == 0
+    assert ungated["region_gate"] is None
+    assert gated["points_removed"] == 0
+    assert gated["points_kept_by_region_gate"] == ungated["points_removed"]
+    assert "square degrees" in gated["region_gate"]
+    assert gated["stations"][0]["region_gate_kept"] == ungated["points_removed"]
+    assert "form no ghost region" in gated_log
+    assert not (gated_labels & ~ungated_labels).any()
 
 
 def test_points_outside_the_models_elevations_are_kept_and_reported(tmp_path):

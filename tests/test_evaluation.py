@@ -141,25 +141,51 @@ def test_vpr_evaluate_of_a_georeferenced_file_warns_and_takes_the_sensor_positio
     assert unplaced["pooled"]["model"]["f1"] < expected - 0.3   # projected from 3.6 km away
 
 
-def test_vpr_evaluate_reads_the_intensity_beside_a_scan_and_names_the_scans_it_read(tmp_path):
+def labelled_npy_with_intensity(tmp_path, kind: str, seed: int, name: str):
+    """A ray-traced scan as a labelled 3DRN .npy (N x 4) with NAME.intensity.npy beside it."""
     from model.synth import ScannerParams, generate_scan
 
-    scan = generate_scan("office", 1002, ScannerParams(step_deg=0.4), randomize_scanner=False)
-    np.save(tmp_path / "office.npy", np.column_stack([scan.points, scan.labels]).astype(np.float32))
-    np.save(tmp_path / "office.intensity.npy", scan.intensity.astype(np.float32))
+    scan = generate_scan(kind, seed, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    np.save(tmp_path / f"{name}.npy", np.column_stack([scan.points, scan.labels]).astype(np.float32))
+    np.save(tmp_path / f"{name}.intensity.npy", scan.intensity.astype(np.float32))
+    return scan
+
+
+def evaluate_with_and_without(tmp_path, name: str, flag: str, *args: str) -> dict:
+    """{flag given: the JSON} of `vpr evaluate NAME.npy ARGS` run without and with `flag`."""
     figures = {}
-    for extra in ([], ["--no-intensity"]):
+    for extra in ([], [flag]):
         out = tmp_path / "eval.json"
-        result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", str(tmp_path / "office.npy"),
-                                 "--method", "model,refined", "--json", str(out), *extra],
-                                capture_output=True, text=True, timeout=300)
+        result = subprocess.run([sys.executable, "-m", "cli.main", "evaluate", str(tmp_path / f"{name}.npy"),
+                                 *args, "--json", str(out), *extra], capture_output=True, text=True, timeout=300)
         assert result.returncode == 0, result.stderr
         figures[bool(extra)] = json.loads(out.read_text())
+    return figures
+
+
+def test_vpr_evaluate_reads_the_intensity_beside_a_scan_and_names_the_scans_it_read(tmp_path):
+    labelled_npy_with_intensity(tmp_path, "office", 1002, "office")
+    figures = evaluate_with_and_without(tmp_path, "office", "--no-intensity", "--method", "model,refined")
     assert figures[False]["intensity_read"] == ["office.npy"] and figures[True]["intensity_read"] == []
     with_intensity, geometry = figures[False]["pooled"], figures[True]["pooled"]
-    # The default (vpr-cpu-v37, v31's weights) reads it with its second refinement head and with its vote.
+    # The default (vpr-cpu-v43, v31's weights) reads it with its second refinement head and with its vote.
     assert with_intensity["refined"] != geometry["refined"]
     assert with_intensity["model"] != geometry["model"]
+
+
+def test_vpr_evaluate_scores_the_model_as_vpr_clean_removes_with_its_region_gate_or_without(tmp_path):
+    from model.checkpoint import load_bundle
+    from model.clean import clean_points
+    scan = labelled_npy_with_intensity(tmp_path, "symmetric", 7010, "street")
+    figures = evaluate_with_and_without(tmp_path, "street", "--no-region-gate")
+    bundle = load_bundle()
+    for gate in (True, False):
+        removed = clean_points(scan.points, bundle, intensity=scan.intensity, region_gate=gate).removed
+        share = figures[not gate]["pooled"]["model"]["real_removed_share"]
+        assert share == pytest.approx(removed / len(scan.points))
+    assert figures[True]["pooled"]["model"]["real_removed_share"] > 0
+    assert figures[False]["region_gate"]["applied_at"] == figures[False]["threshold"]
+    assert figures[True]["region_gate"] is None
 
 
 def test_vpr_evaluate_names_the_points_outside_the_models_elevations(tmp_path):

@@ -3,7 +3,8 @@ specks kept in the scan unless a ghost region is near them."""
 import numpy as np
 import pytest
 
-from model.ghost_regions import RegionGate, angular_step_deg, gated, region_sizes
+from model.config import RegionGate
+from model.ghost_regions import angular_step_deg, gate_scores, gated, region_sizes, step_from_counts
 
 
 def patch(azimuth_deg: float, elevation_deg: float, side: int, step_deg: float, range_m: float) -> np.ndarray:
@@ -55,33 +56,60 @@ def scan_with(ghost: bool, speck_azimuth: float, step: float = 0.3):
 
 def test_a_speck_alone_stays_in_a_scan_without_a_ghost_region():
     points, removed = scan_with(ghost=False, speck_azimuth=60)
-    out = gated(points, removed, RegionGate(100, None), step_deg=0.3)
+    out = gated(points, removed, RegionGate(min_size=100, near_steps=None, unit="points"), step_deg=0.3)
     assert not out.any()
 
 
 def test_a_large_region_goes_and_so_does_a_speck_near_it():
     points, removed = scan_with(ghost=True, speck_azimuth=30 * 0.3 + 3 * 0.3)   # 3 steps past the ghost's edge
-    out = gated(points, removed, RegionGate(100, 10), step_deg=0.3)
+    out = gated(points, removed, RegionGate(min_size=100, near_steps=10, unit="points"), step_deg=0.3)
     np.testing.assert_array_equal(out, removed)
 
 
 def test_a_speck_far_from_the_ghost_stays_unless_the_gate_reads_the_whole_scan():
     points, removed = scan_with(ghost=True, speck_azimuth=60)
-    near = gated(points, removed, RegionGate(100, 10), step_deg=0.3)
+    near = gated(points, removed, RegionGate(min_size=100, near_steps=10, unit="points"), step_deg=0.3)
     assert near[removed].sum() == 900                  # the ghost goes, the speck 50 degrees off stays
-    anywhere = gated(points, removed, RegionGate(100, None), step_deg=0.3)
+    anywhere = gated(points, removed, RegionGate(min_size=100, near_steps=None, unit="points"), step_deg=0.3)
     np.testing.assert_array_equal(anywhere, removed)
 
 
 def test_nothing_flagged_gives_nothing_removed_and_the_step_is_estimated_when_not_given():
     points, removed = scan_with(ghost=True, speck_azimuth=60)
-    assert not gated(points, np.zeros(len(points), bool), RegionGate(100, 10)).any()
-    assert gated(points, removed, RegionGate(100, 10)).sum() >= 900
+    assert not gated(points, np.zeros(len(points), bool), RegionGate(min_size=100, near_steps=10, unit="points")).any()
+    assert gated(points, removed, RegionGate(min_size=100, near_steps=10, unit="points")).sum() >= 900
 
 
 def test_a_gate_in_square_degrees_judges_a_region_by_the_solid_angle_it_covers():
     # The ghost: 900 returns at 0.3 degrees, 81 square degrees; the speck 16 returns, 1.44.
     points, removed = scan_with(ghost=True, speck_azimuth=60)
-    out = gated(points, removed, RegionGate(50, 10, "deg2"), step_deg=0.3)
+    out = gated(points, removed, RegionGate(min_size=50, near_steps=10, unit="deg2"), step_deg=0.3)
     assert out[removed].sum() == 900
-    assert not gated(points, removed, RegionGate(100, 10, "deg2"), step_deg=0.3).any()
+    assert not gated(points, removed, RegionGate(min_size=100, near_steps=10, unit="deg2"), step_deg=0.3).any()
+
+
+def test_gated_scores_fall_just_below_the_threshold_so_that_the_threshold_gives_the_gates_choice():
+    points, removed = scan_with(ghost=False, speck_azimuth=60)
+    scores = np.where(removed, 0.9, 0.1).astype(np.float32)
+    out, kept = gate_scores(points, scores, 0.35, RegionGate(min_size=30, unit="deg2"))
+    assert kept == removed.sum() == 16
+    assert not (out >= 0.35).any() and (out[removed] > 0.3499).all()
+    np.testing.assert_array_equal(out[~removed], scores[~removed])
+    points, removed = scan_with(ghost=True, speck_azimuth=60)
+    scores = np.where(removed, 0.9, 0.1).astype(np.float32)
+    out, kept = gate_scores(points, scores, 0.35, RegionGate(min_size=30, unit="deg2"))
+    assert kept == 0 and out is scores
+
+
+def test_a_region_across_the_azimuths_seam_is_one_region():
+    step = 0.3
+    seam = patch(180 - 10 * step, 0, 20, step, 15.0)      # azimuths 177..183 degrees: -180 is +180
+    assert set(region_sizes(seam, step)) == {400}
+
+
+def test_the_step_from_the_maps_returns_per_pixel_is_the_step_from_the_points():
+    from model.projection import layerwise_nearest_map
+
+    points = full_scan(0.35)
+    layer_map = layerwise_nearest_map(points, 128, 256, np.geomspace(2.0, 160.0, 32))
+    assert step_from_counts(layer_map.count) == pytest.approx(angular_step_deg(points), rel=1e-6)

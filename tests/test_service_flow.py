@@ -196,6 +196,21 @@ def test_a_job_reads_the_scans_intensity_unless_told_not_to(acme, tmp_path):
     assert not np.array_equal(scores_read, scores_ignored)
 
 
+def test_a_job_removes_points_only_as_part_of_a_ghost_region_unless_told_not_to(acme, tmp_path):
+    from model.synth import ScannerParams, generate_scan
+
+    synth = generate_scan("symmetric", 7010, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    street = tmp_path / "street.npy"       # a street without glass: its flagged points are specks
+    np.save(street, synth.points.astype(np.float32))
+    scan = acme.upload(street)
+    gated = acme.wait(acme.submit(scan["id"])["id"])
+    ungated = acme.wait(acme.submit(scan["id"], options={"region_gate": False})["id"])
+    assert gated["state"] == ungated["state"] == "succeeded", (gated, ungated)
+    kept, removed = (json.loads(acme.artifact(j["id"], "report")) for j in (gated, ungated))
+    assert removed["points_removed"] > 0 and removed["points_kept_by_region_gate"] == 0
+    assert kept["points_removed"] == 0 and kept["points_kept_by_region_gate"] == removed["points_removed"]
+
+
 def test_a_job_keeps_the_points_outside_the_models_elevations_and_says_so(acme, tmp_path):
     from bench.empty_room import bare_room
     from model.checkpoint import load_bundle

@@ -36,3 +36,20 @@ def test_the_default_model_reads_the_scans_intensity_and_does_its_job_with_it_or
     metrics = point_metrics(scan.labels.astype(bool), result.labels.astype(bool))
     assert metrics["recall"] >= 0.6 and metrics["precision"] >= 0.6
     assert np.mean(result.labels[scan.labels == 0]) <= 0.03
+
+
+def test_the_default_model_removes_a_point_only_as_part_of_a_ghost_region():
+    """Its region gate (vpr-cpu-v43: 30 square degrees, anywhere in the scan): the office's ghosts
+    go as before, and a scan without reflectors keeps the specks its scores flag."""
+    bundle = load_bundle(WEIGHTS / "default.pt")
+    gate = bundle.pipeline.region_gate
+    assert gate is not None and gate.unit == "deg2" and gate.min_size == 30 and gate.near_steps is None
+    office = generate_scan("office", 7000, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    with_gate = clean_points(office.points, bundle, intensity=office.intensity)
+    without = clean_points(office.points, bundle, intensity=office.intensity, region_gate=False)
+    truth = office.labels.astype(bool)
+    assert point_metrics(truth, with_gate.labels.astype(bool))["f1"] >= point_metrics(truth, without.labels.astype(bool))["f1"] - 0.01
+    street = generate_scan("no_reflector", 7011, ScannerParams(step_deg=0.4), randomize_scanner=False)
+    ungated = clean_points(street.points, bundle, intensity=street.intensity, region_gate=False)
+    gated = clean_points(street.points, bundle, intensity=street.intensity)
+    assert ungated.removed > 0 and gated.removed == 0 and gated.region_gate_kept == ungated.removed

@@ -206,6 +206,12 @@ def test_no_intensity_asks_the_job_for_geometry_alone(api, scan):
     assert job_request["body"]["options"] == {"intensity": False}
 
 
+def test_no_region_gate_asks_the_job_to_remove_every_flagged_point(api, scan):
+    assert submit(scan, "--no-region-gate", url=api.url) == 0
+    (job_request,) = api.job_requests
+    assert job_request["body"]["options"] == {"region_gate": False}
+
+
 def test_without_wait_prints_the_job_id(api, scan, capsys):
     assert submit(scan, url=api.url) == 0
     assert capsys.readouterr().out.strip() == "job-0"

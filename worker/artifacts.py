@@ -68,6 +68,7 @@ class ArtifactWriter:
             "removed_share": result.removed / n if n else 0.0,
             "points_at_origin_kept": result.dropped_zero_range,
             "points_outside_band_kept": int(getattr(result, "outside_band", 0)),
+            "points_kept_by_region_gate": int(getattr(result, "region_gate_kept", 0)),
             "threshold": result.threshold,
             "rule": self.bundle.pipeline.unprojection,
             "intensity_used": bool(getattr(result, "intensity_used", False)),

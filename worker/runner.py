@@ -211,7 +211,8 @@ class JobRunner:
         else:
             origin = job.options.get("origin") or scan_record.origin
             result = clean_scan(scan, bundle, origin=origin, threshold=job.options.get("threshold"),
-                                progress=self.pipeline_message, use_intensity=job.options.get("intensity", True))
+                                progress=self.pipeline_message, use_intensity=job.options.get("intensity", True),
+                                region_gate=job.options.get("region_gate", True))
         self.stage("writing")
         writer = ArtifactWriter(tmp / "out", scan, result, scan_record, job.options, bundle)
         files = writer.write_all(read_seconds)

@@ -67,7 +67,8 @@ class StationParts:
                                        dropped_zero_range=meta["dropped"], seconds=meta["seconds"],
                                        stations=meta["stations"], warnings=meta["warnings"],
                                        intensity_used=any(s.get("intensity_used", False) for s in meta["stations"]),
-                                       outside_band=sum(s.get("outside_band", 0) for s in meta["stations"])))
+                                       outside_band=sum(s.get("outside_band", 0) for s in meta["stations"]),
+                                       region_gate_kept=sum(s.get("region_gate_kept", 0) for s in meta["stations"])))
         return results
 
 
@@ -98,7 +99,8 @@ def run_station(svc: Services, tenant: str, job_id: str, attempt: int, station: 
                     bundle = bundle_for_job(svc.settings, job.options)
                     result = clean_station(scan, station, bundle, origin, job.options.get("threshold"),
                                            intensity=file_intensity(scan, bundle)
-                                           if job.options.get("intensity", True) else None)
+                                           if job.options.get("intensity", True) else None,
+                                           region_gate=job.options.get("region_gate", True))
                 except ScanInputError as error:
                     svc.store.put_json(parts.key(station, "error.json"), {"message": str(error)})
                 else:
