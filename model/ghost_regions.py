@@ -6,10 +6,11 @@ scanner's angular step and at about the same range. The real points a model wron
 scan with no reflector at all come in specks: a few to a hundred returns at the edge of a pole or
 a column, the far street seen past it (docs/RESULTS.md, "Real streets seen past poles"). So the
 points the scores flag are linked into regions (binned by direction, in cells of a few of the
-scanner's steps, and by range; points in adjacent cells are neighbours), and a region smaller than the gate's size (model.config.
-RegionGate: returns, or square degrees of the scanner's view) stays in the scan unless it lies
-within `near_steps` of a region that large, or, with no `near_steps`, unless the scan has one at
-all: a ghost's fringe goes with its body, a speck in a scan with no ghost region stays.
+scanner's steps, and by range; points in adjacent cells are neighbours), and a region smaller
+than the gate's size (model.config.RegionGate: returns, or square degrees of azimuth x
+elevation) stays in the scan unless it lies within `near_steps` of a region that large, or, with
+no `near_steps`, unless the scan has one at all: a ghost's fringe goes with its body, a speck in a
+scan with no ghost region stays.
 
 The scanner's step is read from the scan itself (angular_step_deg, step_from_counts): the returns
 per pixel of a coarse panorama, so it needs nothing the file may not have.
@@ -85,8 +86,8 @@ def region_cells(points: np.ndarray, step_deg: float) -> tuple[np.ndarray, int]:
     rng = np.maximum(np.linalg.norm(xyz, axis=1), 1e-6)
     cell = np.radians(step_deg * REGION_CELL_STEPS)
     columns = max(1, int(np.ceil(2 * np.pi / cell)))
-    # Columns of one width at every elevation: nearer the zenith a column spans less true angle,
-    # so neighbours there are linked across more of them, never fewer.
+    # Columns of one azimuth width at every elevation: a scanner turns by the same azimuth step
+    # at every elevation, so its neighbouring returns are half a column apart everywhere.
     col = np.minimum(((np.arctan2(xyz[:, 1], xyz[:, 0]) + np.pi) / cell).astype(np.int64), columns - 1)
     row = ((np.arcsin(np.clip(xyz[:, 2] / rng, -1.0, 1.0)) + np.pi / 2) / cell).astype(np.int64)
     depth = np.floor(np.log(rng) / REGION_RANGE_SHARE).astype(np.int64)
