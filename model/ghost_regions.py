@@ -18,9 +18,6 @@ per pixel of a coarse panorama, so it needs nothing the file may not have.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree   # kept_as_ghosts' `near_steps`
 
 from model.config import RegionGate
 
@@ -118,12 +115,31 @@ def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
         hit = unique[at] == wanted
         sources.append(np.flatnonzero(hit))
         targets.append(at[hit])
-    src, dst = np.concatenate(sources), np.concatenate(targets)
-    m = len(unique)
-    graph = coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
-    _, region = connected_components(graph, directed=False)
-    region_points = np.bincount(region, weights=per_cell).astype(np.int64)
+    region = component_roots(len(unique), np.concatenate(sources), np.concatenate(targets))
+    region_points = np.bincount(region, weights=per_cell, minlength=len(unique)).astype(np.int64)
     return region_points[region[point_cell.ravel()]]
+
+
+def component_roots(nodes: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Per node, the smallest node of its connected component (edges src[i] - dst[i]).
+
+    Hooking and pointer jumping in numpy rather than scipy's connected_components: importing
+    scipy.sparse.csgraph takes 0.5-0.6 s, more than the gate itself at 10M points, and `vpr clean`
+    pays it once per process. Each round hooks every edge's larger root onto its smaller one and
+    then jumps pointers until every node points at a root; rounds needed grow with the log of a
+    component's size, not its diameter."""
+    parent = np.arange(nodes, dtype=np.int64)
+    while True:
+        low, high = np.minimum(parent[src], parent[dst]), np.maximum(parent[src], parent[dst])
+        apart = low != high
+        if not apart.any():
+            return parent
+        np.minimum.at(parent, high[apart], low[apart])
+        while True:
+            jumped = parent[parent]
+            if np.array_equal(jumped, parent):
+                break
+            parent = jumped
 
 
 def kept_as_ghosts(flagged: np.ndarray, sizes: np.ndarray, gate: RegionGate, step_deg: float) -> np.ndarray:
@@ -135,6 +151,8 @@ def kept_as_ghosts(flagged: np.ndarray, sizes: np.ndarray, gate: RegionGate, ste
         if gate.near_steps is None:
             keep[small] = True
         else:
+            from scipy.spatial import cKDTree   # only the gates measured in bench.region_gate
+
             rng = np.maximum(np.linalg.norm(flagged, axis=1), 1e-6)[:, None]
             directions = flagged / rng
             dist, _ = cKDTree(directions[large]).query(

@@ -113,3 +113,29 @@ def test_the_step_from_the_maps_returns_per_pixel_is_the_step_from_the_points():
     points = full_scan(0.35)
     layer_map = layerwise_nearest_map(points, 128, 256, np.geomspace(2.0, 160.0, 32))
     assert step_from_counts(layer_map.count) == pytest.approx(angular_step_deg(points), rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_components_are_scipys_on_random_graphs(seed):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from model.ghost_regions import component_roots
+
+    rng = np.random.default_rng(seed)
+    nodes = 3000
+    src, dst = rng.integers(0, nodes, 2500), rng.integers(0, nodes, 2500)
+    roots = component_roots(nodes, src, dst)
+    _, theirs = connected_components(coo_matrix((np.ones(len(src)), (src, dst)), shape=(nodes, nodes)), directed=False)
+    # The same partition: each of our components is one of theirs and the other way round.
+    pairs = np.unique(np.column_stack([roots, theirs]), axis=0)
+    assert len(pairs) == len(np.unique(roots)) == len(np.unique(theirs))
+    assert np.all(roots <= np.arange(nodes))
+
+
+def test_a_long_thin_region_is_one_component():
+    from model.ghost_regions import component_roots
+
+    chain = np.arange(9999)
+    roots = component_roots(10000, chain[::-1], chain[::-1] + 1)   # a path, listed from its far end
+    assert np.all(roots == 0)
