@@ -186,5 +186,6 @@ def gate_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: 
     count = int(kept.sum())
     if count:
         scores = scores.copy()
-        scores[kept] = np.nextafter(np.float32(threshold), np.float32(0)).astype(scores.dtype)
+        # Towards -1, not 0: at a threshold of 0 the next score below is negative, not 0 again.
+        scores[kept] = np.nextafter(np.float32(threshold), np.float32(-1)).astype(scores.dtype)
     return scores, count

@@ -101,6 +101,13 @@ def test_gated_scores_fall_just_below_the_threshold_so_that_the_threshold_gives_
     assert kept == 0 and out is scores
 
 
+def test_at_a_threshold_of_zero_what_the_gate_keeps_is_still_below_it():
+    speck = patch(60, 0, 4, 0.3, 25.0)                  # 16 returns, 1.44 square degrees
+    scores = np.zeros(len(speck), dtype=np.float32)
+    out, kept = gate_scores(speck, scores, 0.0, RegionGate(min_size=30, unit="deg2"), step_deg=0.3)
+    assert kept == len(speck) and not (out >= 0.0).any()
+
+
 def test_a_region_across_the_azimuths_seam_is_one_region():
     step = 0.3
     seam = patch(180 - 10 * step, 0, 20, step, 15.0)      # azimuths 177..183 degrees: -180 is +180
