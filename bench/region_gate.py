@@ -5,7 +5,9 @@
         --limit data/bare_val data/bare_val_narrow data/high_val data/high_val_narrow data/high_val2 data/high_val2_narrow \\
         --set data/test data/fresh_free ... --cache runs/ensemble --json docs/results/region_gate_v37.json
 
-Every scan is scored once by the model (cached as bench.ensemble caches it); then for each
+The sets are 3DRN .npy scans (`vpr synth`), their points read as saved, the sensor at the origin.
+Every scan is scored once by the model (cached as bench.ensemble caches it, the gate not applied:
+the file's raw scores); then for each
 threshold its flagged points are linked into regions once, and each gate is applied to them. Per
 gate the threshold is chosen by the validation limit rule (model/threshold_rule.py: best pooled
 validation F1 with every --limit scan within 0.2 %). Among the gates whose validation F1 there is
