@@ -28,7 +28,7 @@ import numpy as np
 from bench.ensemble import cached_scores
 from cli.evaluate_command import scan_files
 from cli.inputs import scan_names
-from model.evaluation import point_metrics
+from model.evaluation import metrics_from_counts, point_metrics
 from model.config import RegionGate
 from model.ghost_regions import angular_step_deg, kept_as_ghosts, region_sizes
 from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, choose
@@ -75,10 +75,10 @@ def set_counts(model: Path, directory: Path, cache: Path, thresholds) -> dict:
     for path, name, lab, sc in zip(files, scan_names(files), labels, scores):
         points = np.load(path, mmap_mode="r")
         for key, mask in removed_masks(points, sc, thresholds).items():
-            c = counts.setdefault(key, {"tp": 0, "fp": 0, "fn": 0, "free": {}})
-            c["tp"] += int((mask & lab).sum())
-            c["fp"] += int((mask & ~lab).sum())
-            c["fn"] += int((~mask & lab).sum())
+            scan = point_metrics(lab, mask)
+            c = counts.setdefault(key, {"tp": 0, "fp": 0, "fn": 0, "points": 0, "free": {}})
+            for k in ("tp", "fp", "fn", "points"):
+                c[k] += scan[k]
             if not lab.any():
                 c["free"][name] = 100.0 * float(mask.mean())
         print(f"  {directory.name}/{name}", flush=True)
@@ -86,16 +86,15 @@ def set_counts(model: Path, directory: Path, cache: Path, thresholds) -> dict:
 
 
 def metrics(c: dict) -> dict:
-    tp, fp, fn = c["tp"], c["fp"], c["fn"]
-    p = tp / (tp + fp) if tp + fp else 0.0
-    r = tp / (tp + fn) if tp + fn else 0.0
-    return {"precision": p, "recall": r, "f1": 2 * p * r / (p + r) if p + r else 0.0}
+    """Pooled precision, recall and F1 of summed counts."""
+    m = metrics_from_counts(c["tp"], c["fp"], c["fn"], c["points"])
+    return {k: m[k] for k in ("precision", "recall", "f1")}
 
 
 def pooled(sets: list[dict], key) -> dict:
-    total = {"tp": 0, "fp": 0, "fn": 0, "free": {}}
+    total = {"tp": 0, "fp": 0, "fn": 0, "points": 0, "free": {}}
     for s in sets:
-        for k in ("tp", "fp", "fn"):
+        for k in ("tp", "fp", "fn", "points"):
             total[k] += s[key][k]
         total["free"].update(s[key]["free"])
     return total

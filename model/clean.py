@@ -98,12 +98,10 @@ def _clean_judged(local: np.ndarray, bundle: ModelBundle, threshold: float | Non
     gate = bundle.pipeline.region_gate if region_gate else None
     gate_kept = 0
     if gate is not None:
-        from model.ghost_regions import gate_scores, step_from_counts   # scipy's graph modules: only here
+        from model.ghost_regions import gate_mapped_scores
 
         say("keeping what forms no ghost region")
-        # The map's returns per pixel give the scanner's step without a second projection.
-        step = step_from_counts(prepared.layer_map.count)
-        scores, gate_kept = gate_scores(local, scores, threshold, gate, step)
+        scores, gate_kept = gate_mapped_scores(local, scores, threshold, gate, prepared.layer_map)
         timings["region_gate"] = time.perf_counter() - t2
     labels = (scores >= threshold).astype(np.uint8)
     warnings = []

@@ -189,3 +189,11 @@ def gate_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: 
         # Towards -1, not 0: at a threshold of 0 the next score below is negative, not 0 again.
         scores[kept] = np.nextafter(np.float32(threshold), np.float32(-1)).astype(scores.dtype)
     return scores, count
+
+
+def gate_mapped_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: RegionGate,
+                       layer_map) -> tuple[np.ndarray, int]:
+    """gate_scores for points already projected to `layer_map` (model.projection.LayerMap): the
+    scanner's step from its returns per pixel, without a second projection. What `vpr clean` and
+    `vpr evaluate` (model.method_scores) both run."""
+    return gate_scores(points, scores, threshold, gate, step_from_counts(layer_map.count))

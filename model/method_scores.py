@@ -58,10 +58,10 @@ def method_scores(points: np.ndarray, labels: np.ndarray, methods: list[str],
             model_out.update({method: scores[rule] for method, rule in rules.items()})
             gate = bundle.pipeline.region_gate
             if "model" in model_out and gate is not None and gate_threshold is not None:
-                from model.ghost_regions import gate_scores, step_from_counts
+                from model.ghost_regions import gate_mapped_scores
 
-                step = step_from_counts(prepared.layer_map.count)
-                model_out["model"] = gate_scores(judged[0], model_out["model"], gate_threshold, gate, step)[0]
+                model_out["model"] = gate_mapped_scores(judged[0], model_out["model"], gate_threshold, gate,
+                                                        prepared.layer_map)[0]
         for method, scores in model_out.items():
             out[method] = scores if inside is None else _scattered(scores, inside)
     baselines = {"symmetry": symmetry_scores, "statistical": statistical_scores, "radius": radius_scores}
