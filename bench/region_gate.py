@@ -67,14 +67,23 @@ def removed_masks(points: np.ndarray, scores: np.ndarray, thresholds) -> dict:
     return out
 
 
-def set_counts(model: Path, directory: Path, cache: Path, thresholds) -> dict:
-    """{(gate, threshold): {"tp", "fp", "fn", "free": {scan: removed %}}} of one set."""
+def mean_scores(models: list[Path], directory: Path, cache: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Labels and scores of every scan of a set (bench.ensemble's cache); with several models, the
+    mean of their scores (heads judging together)."""
+    runs = [cached_scores(m, directory.name, [directory], cache) for m in models]
+    labels = runs[0][0]
+    return labels, [np.mean([run[1][i] for run in runs], axis=0) for i in range(len(labels))]
+
+
+def set_counts(models: list[Path], directory: Path, cache: Path, masks) -> dict:
+    """{key: {"tp", "fp", "fn", "points", "free": {scan: removed %}}} of one set, for every key of
+    `masks(points, scores)` ({key: removed mask})."""
     files = scan_files([directory])
-    labels, scores = cached_scores(model, directory.name, [directory], cache)
+    labels, scores = mean_scores(models, directory, cache)
     counts: dict = {}
     for path, name, lab, sc in zip(files, scan_names(files), labels, scores):
         points = np.load(path, mmap_mode="r")
-        for key, mask in removed_masks(points, sc, thresholds).items():
+        for key, mask in masks(points, sc).items():
             scan = point_metrics(lab, mask)
             c = counts.setdefault(key, {"tp": 0, "fp": 0, "fn": 0, "points": 0, "free": {}})
             for k in ("tp", "fp", "fn", "points"):
@@ -89,6 +98,27 @@ def metrics(c: dict) -> dict:
     """Pooled precision, recall and F1 of summed counts."""
     m = metrics_from_counts(c["tp"], c["fp"], c["fn"], c["points"])
     return {k: m[k] for k in ("precision", "recall", "f1")}
+
+
+def held_out_figures(c: dict) -> dict:
+    """A held-out set's pooled figures and its reflector-free scans over the limit, from its counts."""
+    over = {s: round(p, 3) for s, p in c["free"].items() if p > DEFAULT_MAX_REMOVED_PERCENT}
+    return {**metrics(c), "tp": c["tp"], "fp": c["fp"], "fn": c["fn"], "free_scans": len(c["free"]),
+            "free_over_limit": over}
+
+
+def held_out(models: list[Path], sets: list[Path], cache: Path, masks, allowed: dict, level: str) -> dict:
+    """{set: {choice: figures}}: each held-out set scored at every allowed choice's own level
+    (`allowed`: choice -> its rule-chosen row, whose "threshold" is the level, named `level`)."""
+    held = {}
+    for d in sets:
+        counts = set_counts(models, d, cache, masks)
+        held[d.name] = {}
+        for choice, row in allowed.items():
+            m = held[d.name][str(choice)] = {level: row["threshold"], **held_out_figures(counts[(choice, row["threshold"])])}
+            print(f"{d.name:>18} {choice!s:>9} {level} {row['threshold']:.2f}: F1 {m['f1']:.4f} P {m['precision']:.4f} "
+                  f"over {len(m['free_over_limit'])}/{m['free_scans']} {m['free_over_limit']}", flush=True)
+    return held
 
 
 def pooled(sets: list[dict], key) -> dict:
@@ -111,15 +141,18 @@ def choose_gate(allowed: dict[str, dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("model", type=Path)
+    parser.add_argument("model", type=Path, nargs="+", help="a model file; several: their scores' mean")
     parser.add_argument("--val", type=Path, nargs="+", required=True)
     parser.add_argument("--limit", type=Path, nargs="+", required=True)
     parser.add_argument("--set", type=Path, nargs="*", default=[])
     parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
-    val = [set_counts(args.model, d, args.cache, THRESHOLDS) for d in args.val]
-    limit = [set_counts(args.model, d, args.cache, THRESHOLDS) for d in args.limit]
+    def masks(points, scores):
+        return removed_masks(points, scores, THRESHOLDS)
+
+    val = [set_counts(args.model, d, args.cache, masks) for d in args.val]
+    limit = [set_counts(args.model, d, args.cache, masks) for d in args.limit]
     choices = {}
     for gate in GATES:
         name = gate_name(gate)
@@ -134,21 +167,10 @@ def main() -> None:
     allowed = {k: v["chosen"] for k, v in choices.items() if v["chosen"] is not None}
     best = choose_gate(allowed)
     print(f"chosen gate: {best} at {allowed[best]['threshold']:.2f}")
-    held = {}
-    for d in args.set:
-        counts = set_counts(args.model, d, args.cache, THRESHOLDS)
-        held[d.name] = {}
-        for name, ch in allowed.items():
-            c = counts[(name, ch["threshold"])]
-            over = {s: round(p, 3) for s, p in c["free"].items() if p > DEFAULT_MAX_REMOVED_PERCENT}
-            held[d.name][name] = {"threshold": ch["threshold"], **metrics(c), "tp": c["tp"], "fp": c["fp"],
-                                  "fn": c["fn"], "free_scans": len(c["free"]), "free_over_limit": over}
-            m = held[d.name][name]
-            print(f"{d.name:>18} {name:>9} @{ch['threshold']:.2f}: F1 {m['f1']:.4f} P {m['precision']:.4f} "
-                  f"over {len(over)}/{len(c['free'])} {over}", flush=True)
+    held = held_out(args.model, args.set, args.cache, masks, allowed, "threshold")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"model": str(args.model), "thresholds": THRESHOLDS,
+        args.json.write_text(json.dumps({"model": [str(m) for m in args.model], "thresholds": THRESHOLDS,
                                          "gates": {k: v for k, v in choices.items()}, "chosen_gate": best,
                                          "held_out": held}, indent=1))
 

@@ -19,11 +19,20 @@ class RegionGate(BaseModel):
     # the same for one ghost whether the scanner sampled it at 0.15 or at 0.5 degrees.
     unit: Literal["points", "deg2"] = "deg2"
     near_steps: float | None = Field(None, gt=0.0)
+    # With a margin, the size test is made on the region's core, the points at threshold + margin
+    # (model.ghost_regions.core_level), and a region of the points at the threshold goes whole
+    # when it holds core points the test lets go; a region with no such core stays. None: the
+    # test is made on the points at the threshold, and those it lets go are what goes.
+    core_margin: float | None = Field(None, gt=0.0, lt=1.0)
 
     def describe(self) -> str:
         unit = "points" if self.unit == "points" else "square degrees"
         near = "anywhere in a scan with one" if self.near_steps is None else f"within {self.near_steps:g} steps of one"
-        return f"regions of {self.min_size:g} {unit} or more, smaller ones {near}"
+        text = f"regions of {self.min_size:g} {unit} or more, smaller ones {near}"
+        if self.core_margin is not None:
+            text = (f"{text}, counted on the points {self.core_margin:g} above the threshold; a region "
+                    "at the threshold goes with the core points it holds")
+        return text
 
 
 class PipelineConfig(BaseModel):

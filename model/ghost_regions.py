@@ -12,6 +12,11 @@ elevation) stays in the scan unless it lies within `near_steps` of a region that
 no `near_steps`, unless the scan has one at all: a ghost's fringe goes with its body, a speck in a
 scan with no ghost region stays.
 
+With a core margin (RegionGate.core_margin, vpr-cpu-v44) the test is made on the points the
+model is surer of, at the threshold plus the margin, and a region of the points at the threshold
+goes whole when it holds such core points the test lets go: a ghost's fringe, scored just below
+its body, goes with it; a region the model is only half sure of everywhere stays.
+
 The scanner's step is read from the scan itself (angular_step_deg, step_from_counts): the returns
 per pixel of a coarse panorama, so it needs nothing the file may not have.
 """
@@ -31,6 +36,9 @@ REGION_RANGE_SHARE = 0.05
 # The neighbour offsets of a cell (elevation, azimuth, range) that link it: half of the 26, the
 # other half being the same pairs seen from the other cell.
 _FORWARD = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) > (0, 0, 0)]
+# A core's score is capped here, so that a threshold of 0.8 with a margin of 0.2 still has cores
+# to find (the scores are probabilities; 1.0 itself is rare).
+CORE_CAP = 0.95
 # The panorama the step is read from: 1.4-degree pixels hold tens of returns at any real step.
 STEP_PANORAMA = (128, 256)
 
@@ -91,10 +99,10 @@ def region_cells(points: np.ndarray, step_deg: float) -> tuple[np.ndarray, int]:
     return np.column_stack([row, col, depth - depth.min()]), columns
 
 
-def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
-    """Per point, the number of points of the region it belongs to."""
-    n = len(points)
-    if n == 0:
+def region_labels(points: np.ndarray, step_deg: float) -> np.ndarray:
+    """Per point, its region: the smallest cell index of the linked cells it lies in (ids are not
+    consecutive; np.unique(..., return_inverse=True) makes them so)."""
+    if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
     cells, columns = region_cells(points, step_deg)
     depth_span = int(cells[:, 2].max()) + 3
@@ -104,7 +112,7 @@ def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
 
     # Rows and depths shifted by one so that a neighbour one below the lowest stays non-negative.
     row, col, depth = cells[:, 0] + 1, cells[:, 1], cells[:, 2] + 1
-    unique, point_cell, per_cell = np.unique(key(row, col, depth), return_inverse=True, return_counts=True)
+    unique, point_cell = np.unique(key(row, col, depth), return_inverse=True)
     ur = unique // depth_span // columns
     uc = unique // depth_span % columns
     ud = unique % depth_span
@@ -116,8 +124,15 @@ def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
         sources.append(np.flatnonzero(hit))
         targets.append(at[hit])
     region = component_roots(len(unique), np.concatenate(sources), np.concatenate(targets))
-    region_points = np.bincount(region, weights=per_cell, minlength=len(unique)).astype(np.int64)
-    return region_points[region[point_cell.ravel()]]
+    return region[point_cell.ravel()]
+
+
+def region_sizes(points: np.ndarray, step_deg: float) -> np.ndarray:
+    """Per point, the number of points of the region it belongs to."""
+    region = region_labels(points, step_deg)
+    if len(region) == 0:
+        return region
+    return np.bincount(region)[region]
 
 
 def component_roots(nodes: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -174,6 +189,37 @@ def gated(points: np.ndarray, removed: np.ndarray, gate: RegionGate, step_deg: f
     return out
 
 
+def core_level(threshold: float, gate: RegionGate) -> float:
+    """The score of a region's core: the threshold plus the gate's margin, but not above CORE_CAP
+    (unless the threshold is), so that a high threshold still has cores to find."""
+    if gate.core_margin is None:
+        return threshold
+    return min(threshold + gate.core_margin, max(threshold, CORE_CAP))
+
+
+def grown(points: np.ndarray, candidates: np.ndarray, seeds: np.ndarray, step_deg: float) -> np.ndarray:
+    """The candidate points (a mask) whose region, linked among the candidates alone, holds a seed
+    (a mask within the candidates): a ghost's fringe below its core's scores goes with it."""
+    where = np.flatnonzero(candidates)
+    out = np.zeros_like(candidates)
+    if len(where) == 0 or not seeds.any():
+        return out
+    region = region_labels(np.asarray(points[where, :3], dtype=np.float64), step_deg)
+    out[where[np.isin(region, region[seeds[where]])]] = True
+    return out
+
+
+def gate_removed(points: np.ndarray, scores: np.ndarray, threshold: float, gate: RegionGate,
+                 step_deg: float) -> np.ndarray:
+    """The points the gate lets go at `threshold`: the size test on the core points, and with a
+    core margin the regions at the threshold that hold the cores it lets go."""
+    core = core_level(threshold, gate)
+    removed = gated(points, scores >= core, gate, step_deg)
+    if core > threshold:
+        removed = grown(points, scores >= threshold, removed, step_deg)
+    return removed
+
+
 def gate_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: RegionGate,
                 step_deg: float | None = None) -> tuple[np.ndarray, int]:
     """The scores with the gate applied at `threshold`: a point the gate keeps gets the largest
@@ -181,7 +227,8 @@ def gate_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: 
     the scores (a copy where any changed) and how many points the gate kept. `step_deg`: the
     scanner's step where the caller has it (step_from_counts of the map), else read here."""
     flagged = scores >= threshold
-    removed = gated(points, flagged, gate, step_deg)
+    step = angular_step_deg(points) if step_deg is None and flagged.any() else step_deg
+    removed = gate_removed(points, scores, threshold, gate, step) if flagged.any() else flagged
     kept = flagged & ~removed
     count = int(kept.sum())
     if count:

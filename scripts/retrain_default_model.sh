@@ -14,7 +14,8 @@
 # vpr-cpu-v26 (the default before v31). Then stage 11, an intensity head and its intensity vote on
 # v26: vpr-cpu-v31 (the default before v37). Then stage 12, a range floor for v31's heads, no
 # weight changed: vpr-cpu-v37 (the default before v43). Then stage 13, the region gate, no weight
-# changed: vpr-cpu-v43, the default. About 10 h on 2 CPU cores.
+# changed: vpr-cpu-v43 (the default before v44). Then stage 14, the gate's test made on a core 0.2
+# above the threshold, no weight changed: vpr-cpu-v44, the default. About 10 h on 2 CPU cores.
 # Resumable: run it again after an interruption and each stage continues from its checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -223,9 +224,18 @@ PYTHONPATH=. .venv/bin/python scripts/select_threshold.py "$RUNS/cpu_v37.pt" --v
     "$DATA/bare_val" "$DATA/bare_val_narrow" "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow"
 # Stage 13: a point goes only as part of a ghost region (docs/RESULTS.md, "The region gate"):
 # bench.region_gate chooses the gate and its threshold on the same sets (prints the table: 30
-# square degrees, anywhere in the scan, at 0.35); vpr-cpu-v43, the default.
+# square degrees, anywhere in the scan, at 0.35); vpr-cpu-v43 (the default before v44).
 .venv/bin/python -m bench.region_gate "$RUNS/cpu_v37.pt" --val $VAL9 --limit "$DATA/bare_val" "$DATA/bare_val_narrow" \
     "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow" --cache "$RUNS/region_gate_scores"
 PYTHONPATH=. .venv/bin/python scripts/set_region_gate.py "$RUNS/cpu_v37.pt" -o "$RUNS/cpu_v43.pt" \
     --min-size 30 --unit deg2 --name vpr-cpu-v43
 cp "$RUNS/cpu_v43.pt" model/weights/default.pt
+# Stage 14: the gate's size test made on the points 0.2 above the threshold, a region at the
+# threshold going with the core it holds (docs/RESULTS.md, "A core for the region gate"):
+# bench.region_growth chooses core level and drop on the same sets (prints the table: core 0.55,
+# drop 0.20, so threshold 0.35 with a core margin of 0.2); vpr-cpu-v44, the default.
+.venv/bin/python -m bench.region_growth "$RUNS/cpu_v43.pt" --val $VAL9 --limit "$DATA/bare_val" "$DATA/bare_val_narrow" \
+    "$DATA/high_val" "$DATA/high_val_narrow" "$DATA/high_val2" "$DATA/high_val2_narrow" --cache "$RUNS/region_gate_scores"
+PYTHONPATH=. .venv/bin/python scripts/set_region_gate.py "$RUNS/cpu_v43.pt" -o "$RUNS/cpu_v44.pt" \
+    --min-size 30 --unit deg2 --core-margin 0.2 --name vpr-cpu-v44
+cp "$RUNS/cpu_v44.pt" model/weights/default.pt

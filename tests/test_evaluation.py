@@ -168,7 +168,7 @@ def test_vpr_evaluate_reads_the_intensity_beside_a_scan_and_names_the_scans_it_r
     figures = evaluate_with_and_without(tmp_path, "office", "--no-intensity", "--method", "model,refined")
     assert figures[False]["intensity_read"] == ["office.npy"] and figures[True]["intensity_read"] == []
     with_intensity, geometry = figures[False]["pooled"], figures[True]["pooled"]
-    # The default (vpr-cpu-v43, v31's weights) reads it with its second refinement head and with its vote.
+    # The default (vpr-cpu-v44, v31's weights) reads it with its second refinement head and with its vote.
     assert with_intensity["refined"] != geometry["refined"]
     assert with_intensity["model"] != geometry["model"]
 

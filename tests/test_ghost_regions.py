@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from model.config import RegionGate
-from model.ghost_regions import angular_step_deg, gate_scores, gated, region_sizes, step_from_counts
+from model.ghost_regions import (CORE_CAP, angular_step_deg, core_level, gate_scores, gated, region_sizes,
+                                 step_from_counts)
 
 
 def patch(azimuth_deg: float, elevation_deg: float, side: int, step_deg: float, range_m: float) -> np.ndarray:
@@ -146,3 +147,46 @@ def test_a_long_thin_region_is_one_component():
     chain = np.arange(9999)
     roots = component_roots(10000, chain[::-1], chain[::-1] + 1)   # a path, listed from its far end
     assert np.all(roots == 0)
+
+
+def scored_scan(step: float = 0.3):
+    """Background returns (score 0.1); a 900-return ghost whose 20 x 30 body scores 0.7 and whose
+    10 x 30 fringe, beside it, scores 0.4; a 900-return region the model is half sure of (0.4)
+    elsewhere. The gate below tests regions of 100 returns or more."""
+    background = patch(-150, -20, 40, step, 12.0)
+    ghost = patch(0, 0, 30, step, 25.0)
+    fringe_rows = np.arange(len(ghost)) >= 600          # the patch's last ten rows of elevation
+    unsure = patch(60, 0, 30, step, 25.0)
+    points = np.concatenate([background, ghost, unsure])
+    scores = np.concatenate([np.full(len(background), 0.1), np.where(fringe_rows, 0.4, 0.7),
+                             np.full(len(unsure), 0.4)]).astype(np.float32)
+    return points, scores, len(background), len(ghost)
+
+
+def test_with_a_core_margin_a_ghosts_fringe_goes_with_its_core_and_a_region_without_a_core_stays():
+    points, scores, b, g = scored_scan()
+    plain = RegionGate(min_size=100, near_steps=None, unit="points")
+    cored = plain.model_copy(update={"core_margin": 0.2})
+    without, _ = gate_scores(points, scores, 0.35, plain, step_deg=0.3)
+    assert (without >= 0.35).sum() == 1800                      # ghost, fringe and the unsure region
+    gated_scores, kept = gate_scores(points, scores, 0.35, cored, step_deg=0.3)
+    removed = gated_scores >= 0.35
+    assert removed[b:b + g].all() and not removed[:b].any()     # the ghost with its fringe
+    assert not removed[b + g:].any() and kept == 900            # the region with no core at 0.55
+
+
+def test_with_a_core_margin_a_scan_whose_cores_are_specks_keeps_everything():
+    points, scores, b, g = scored_scan()
+    scores[b:b + g][scores[b:b + g] == np.float32(0.7)] = 0.4
+    scores[b:b + 9] = 0.7                                        # a core of 9 returns only
+    cored = RegionGate(min_size=100, near_steps=None, unit="points", core_margin=0.2)
+    gated_scores, kept = gate_scores(points, scores, 0.35, cored, step_deg=0.3)
+    assert not (gated_scores >= 0.35).any() and kept == 1800
+
+
+def test_the_core_level_is_the_threshold_plus_the_margin_capped_below_one():
+    cored = RegionGate(min_size=30, core_margin=0.2)
+    assert core_level(0.35, cored) == pytest.approx(0.55)
+    assert core_level(0.9, cored) == pytest.approx(CORE_CAP)
+    assert core_level(0.97, cored) == pytest.approx(0.97)
+    assert core_level(0.35, RegionGate(min_size=30)) == 0.35

@@ -39,11 +39,13 @@ def test_the_default_model_reads_the_scans_intensity_and_does_its_job_with_it_or
 
 
 def test_the_default_model_removes_a_point_only_as_part_of_a_ghost_region():
-    """Its region gate (vpr-cpu-v43: 30 square degrees, anywhere in the scan): the office's ghosts
-    go as before, and a scan without reflectors keeps the specks its scores flag."""
+    """Its region gate (vpr-cpu-v44: 30 square degrees, anywhere in the scan, tested on the points
+    0.2 above the threshold): the office's ghosts go as before, and a scan without reflectors keeps
+    the specks its scores flag."""
     bundle = load_bundle(WEIGHTS / "default.pt")
     gate = bundle.pipeline.region_gate
     assert gate is not None and gate.unit == "deg2" and gate.min_size == 30 and gate.near_steps is None
+    assert gate.core_margin == pytest.approx(0.2)
     office = generate_scan("office", 7000, ScannerParams(step_deg=0.4), randomize_scanner=False)
     with_gate = clean_points(office.points, bundle, intensity=office.intensity)
     without = clean_points(office.points, bundle, intensity=office.intensity, region_gate=False)
