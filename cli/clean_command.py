@@ -70,8 +70,10 @@ def register(subparsers) -> None:
                              "NAME.intensity.npy beside an .npy)")
     parser.add_argument("--no-region-gate", action="store_true",
                         help="remove every point at or above the threshold (by default a point goes only as part "
-                             "of a ghost region: a scan whose flagged points form none, as a scan without "
-                             "reflectors, keeps them; docs/RESULTS.md, \"The region gate\")")
+                             "of a ghost region whose core, the points 0.2 above the threshold with the default "
+                             "model, is large enough: a scan whose flagged points form none, as a scan without "
+                             "reflectors, keeps them; docs/RESULTS.md, \"The region gate\", \"A core for the "
+                             "region gate\")")
     parser.add_argument("--model", type=Path, help="model file (default: the installed model)")
     parser.add_argument("--report", type=Path, help="JSON report: counts, seconds per stage, model, threshold")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
