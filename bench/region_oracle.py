@@ -24,14 +24,15 @@ from model.evaluation import metrics_from_counts
 
 
 def oracle_removed(points: np.ndarray, scores: np.ndarray, labels: np.ndarray, threshold: float,
-                   step_deg: float) -> np.ndarray:
-    """The points at `threshold` whose region is mostly virtual."""
+                   step_deg: float, cell_steps: float = ghost_regions.REGION_CELL_STEPS,
+                   range_share: float = ghost_regions.REGION_RANGE_SHARE) -> np.ndarray:
+    """The points at `threshold` whose region (cells as ghost_regions.region_labels) is mostly virtual."""
     where = np.flatnonzero(scores >= threshold)
     out = np.zeros(len(scores), dtype=bool)
     if len(where) == 0:
         return out
-    _, region = np.unique(ghost_regions.region_labels(np.asarray(points[where, :3], dtype=np.float64), step_deg),
-                          return_inverse=True)
+    xyz = np.asarray(points[where, :3], dtype=np.float64)
+    _, region = np.unique(ghost_regions.region_labels(xyz, step_deg, cell_steps, range_share), return_inverse=True)
     virtual_share = np.bincount(region, weights=labels[where]) / np.bincount(region)
     out[where[virtual_share[region] > 0.5]] = True
     return out
@@ -46,8 +47,6 @@ def main() -> None:
     parser.add_argument("--range-share", type=float, default=ghost_regions.REGION_RANGE_SHARE)
     parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
     args = parser.parse_args()
-    # The cells are module settings of the gate; set here for this process only.
-    ghost_regions.REGION_CELL_STEPS, ghost_regions.REGION_RANGE_SHARE = args.cell_steps, args.range_share
     counts = {t: [0, 0, 0, 0] for t in args.thresholds}
     for directory in args.val:
         labels, scores = mean_scores(args.model, directory, args.cache)
@@ -55,7 +54,7 @@ def main() -> None:
             points = np.load(path, mmap_mode="r")
             step = ghost_regions.angular_step_deg(points)
             for t in args.thresholds:
-                removed = oracle_removed(points, sc, lab, t, step)
+                removed = oracle_removed(points, sc, lab, t, step, args.cell_steps, args.range_share)
                 c = counts[t]
                 c[0] += int((removed & lab).sum())
                 c[1] += int((removed & ~lab).sum())

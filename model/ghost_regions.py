@@ -84,27 +84,30 @@ def angular_step_deg(points: np.ndarray) -> float:
     return step_from_counts(np.bincount(row * cols + col, minlength=rows * cols).reshape(rows, cols))
 
 
-def region_cells(points: np.ndarray, step_deg: float) -> tuple[np.ndarray, int]:
+def region_cells(points: np.ndarray, step_deg: float, cell_steps: float = REGION_CELL_STEPS,
+                 range_share: float = REGION_RANGE_SHARE) -> tuple[np.ndarray, int]:
     """Each point's cell (elevation row, azimuth column, log-range bin) and the number of azimuth
     columns (the azimuth wraps around)."""
     xyz = np.asarray(points[:, :3], dtype=np.float64)
     rng = np.maximum(np.linalg.norm(xyz, axis=1), 1e-6)
-    cell = np.radians(step_deg * REGION_CELL_STEPS)
+    cell = np.radians(step_deg * cell_steps)
     columns = max(1, int(np.ceil(2 * np.pi / cell)))
     # Columns of one azimuth width at every elevation: a scanner turns by the same azimuth step
     # at every elevation, so its neighbouring returns are half a column apart everywhere.
     col = np.minimum(((np.arctan2(xyz[:, 1], xyz[:, 0]) + np.pi) / cell).astype(np.int64), columns - 1)
     row = ((np.arcsin(np.clip(xyz[:, 2] / rng, -1.0, 1.0)) + np.pi / 2) / cell).astype(np.int64)
-    depth = np.floor(np.log(rng) / REGION_RANGE_SHARE).astype(np.int64)
+    depth = np.floor(np.log(rng) / range_share).astype(np.int64)
     return np.column_stack([row, col, depth - depth.min()]), columns
 
 
-def region_labels(points: np.ndarray, step_deg: float) -> np.ndarray:
+def region_labels(points: np.ndarray, step_deg: float, cell_steps: float = REGION_CELL_STEPS,
+                  range_share: float = REGION_RANGE_SHARE) -> np.ndarray:
     """Per point, its region: the smallest cell index of the linked cells it lies in (ids are not
-    consecutive; np.unique(..., return_inverse=True) makes them so)."""
+    consecutive; np.unique(..., return_inverse=True) makes them so). Cells of `cell_steps` of the
+    scanner's step and `range_share` of range: the gate's own unless a bench asks for others."""
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
-    cells, columns = region_cells(points, step_deg)
+    cells, columns = region_cells(points, step_deg, cell_steps, range_share)
     depth_span = int(cells[:, 2].max()) + 3
 
     def key(row, col, depth):
@@ -227,9 +230,10 @@ def gate_scores(points: np.ndarray, scores: np.ndarray, threshold: float, gate: 
     the scores (a copy where any changed) and how many points the gate kept. `step_deg`: the
     scanner's step where the caller has it (step_from_counts of the map), else read here."""
     flagged = scores >= threshold
-    step = angular_step_deg(points) if step_deg is None and flagged.any() else step_deg
-    removed = gate_removed(points, scores, threshold, gate, step) if flagged.any() else flagged
-    kept = flagged & ~removed
+    if not flagged.any():
+        return scores, 0
+    step = angular_step_deg(points) if step_deg is None else step_deg
+    kept = flagged & ~gate_removed(points, scores, threshold, gate, step)
     count = int(kept.sum())
     if count:
         scores = scores.copy()
