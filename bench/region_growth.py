@@ -16,7 +16,10 @@ within 0.2 %); among the drops whose validation F1 there is within bench.region_
 best, the one whose worst --limit scan loses least (then the higher F1, then the smaller drop).
 As shipped, a drop d at core level c is the threshold c - d with RegionGate.core_margin d.
 Several model files: their scores' mean is gated (heads judging together). Scores come from
-bench.ensemble's cache, ungated.
+bench.ensemble's cache, ungated. --lowest-threshold leaves out the pairs whose threshold c - d
+lies below it (a wide family's low corners: every point of a scan linked, for thresholds no rule
+takes). Scored on held-out sets at every drop's choice; to score only the chosen pair, run again
+with that --cores and --drops (the masks of a pair do not depend on the family).
 """
 from __future__ import annotations
 
@@ -29,21 +32,53 @@ import numpy as np
 from bench.region_gate import F1_TIE, held_out, metrics, pooled, set_counts
 from model.checkpoint import load_bundle
 from model.config import RegionGate
-from model.ghost_regions import angular_step_deg, gated, grown
+from model.ghost_regions import angular_step_deg, kept_as_ghosts, region_labels
 from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, choose
 
 CORES = (0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
 DROPS = (0.0, 0.05, 0.10, 0.15, 0.20)
 
 
-def grown_masks(points: np.ndarray, scores: np.ndarray, gate: RegionGate, cores, drops) -> dict:
-    """{(drop, core): removed mask}: the gate's test at the core level, grown down by the drop."""
+def in_family(core: float, drop: float, lowest: float) -> bool:
+    """Whether the pair's threshold core - drop is at `lowest` or above."""
+    return round(core - drop, 3) >= lowest
+
+
+def grown_masks(points: np.ndarray, scores: np.ndarray, gate: RegionGate, cores, drops, lowest: float = 0.0) -> dict:
+    """{(drop, core): removed mask}: the gate's test at the core level, grown down by the drop,
+    for the pairs whose threshold is at `lowest` or above (in_family).
+    What model.ghost_regions.gated and grown give, with each level's points linked once: pairs
+    (core, drop) that share a level c - d, or a core that is another pair's lower level, share it."""
     step = angular_step_deg(points)
+    linked: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def regions_at(level: float) -> tuple[np.ndarray, np.ndarray]:
+        """(the points at `level` or above, their region labels), linked among themselves."""
+        if level not in linked:
+            where = np.flatnonzero(scores >= level)
+            linked[level] = where, region_labels(np.asarray(points[where, :3], dtype=np.float64), step)
+        return linked[level]
+
     out = {}
     for core in cores:
-        seeds = gated(points, scores >= core, gate, step)
+        if not any(in_family(core, drop, lowest) for drop in drops):
+            continue
+        where, region = regions_at(core)
+        seeds = np.zeros(len(scores), dtype=bool)
+        if len(where):
+            flagged = np.asarray(points[where, :3], dtype=np.float64)
+            seeds[where[kept_as_ghosts(flagged, np.bincount(region)[region], gate, step)]] = True
         for drop in drops:
-            out[(drop, core)] = seeds if drop == 0 else grown(points, scores >= round(core - drop, 3), seeds, step)
+            if not in_family(core, drop, lowest):
+                continue
+            if drop == 0:
+                out[(drop, core)] = seeds
+                continue
+            mask = np.zeros_like(seeds)
+            if seeds.any():
+                below, their_region = regions_at(round(core - drop, 3))
+                mask[below[np.isin(their_region, their_region[seeds[below]])]] = True
+            out[(drop, core)] = mask
     return out
 
 
@@ -64,6 +99,8 @@ def main() -> None:
     parser.add_argument("--set", type=Path, nargs="*", default=[])
     parser.add_argument("--cores", type=float, nargs="+", default=list(CORES))
     parser.add_argument("--drops", type=float, nargs="+", default=list(DROPS))
+    parser.add_argument("--lowest-threshold", type=float, default=0.0,
+                        help="leave out the pairs whose threshold core - drop is below this")
     parser.add_argument("--cache", type=Path, default=Path("runs/ensemble"))
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
@@ -73,14 +110,14 @@ def main() -> None:
     gate = gate.model_copy(update={"core_margin": None})
 
     def masks(points, scores):
-        return grown_masks(points, scores, gate, args.cores, args.drops)
+        return grown_masks(points, scores, gate, args.cores, args.drops, args.lowest_threshold)
 
     val = [set_counts(args.model, d, args.cache, masks) for d in args.val]
     limit = [set_counts(args.model, d, args.cache, masks) for d in args.limit]
     choices = {}
     for drop in args.drops:
         rows = []
-        for core in args.cores:
+        for core in (c for c in args.cores if in_family(c, drop, args.lowest_threshold)):
             v, free = pooled(val, (drop, core)), pooled(limit, (drop, core))["free"]
             rows.append({"threshold": core, "worst_free_removed_percent": max(free.values(), default=0.0), **metrics(v)})
         chosen = choose(rows, DEFAULT_MAX_REMOVED_PERCENT)
@@ -97,6 +134,7 @@ def main() -> None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"model": [str(m) for m in args.model], "gate": gate.model_dump(),
                                          "cores": args.cores, "drops": args.drops,
+                                         "lowest_threshold": args.lowest_threshold,
                                          "choices": {f"{k:.2f}": v for k, v in choices.items()},
                                          "chosen": {"drop": best, "core": core}, "held_out": held}, indent=1))
 

@@ -28,7 +28,8 @@ def test_among_drops_level_on_f1_the_one_of_higher_f1_then_the_smaller_drop_is_c
 
 
 def test_the_bench_grows_what_the_pipelines_gate_removes():
-    """bench.region_growth's masks are model.ghost_regions.gate_scores' with the same core margin."""
+    """bench.region_growth's masks are model.ghost_regions.gate_scores' with the same core margin,
+    also where pairs share a level (0.55 - 0.1 is the core 0.45; 0.45 - 0.1 and 0.55 - 0.2 are one)."""
     import numpy as np
 
     from bench.region_growth import grown_masks
@@ -38,12 +39,15 @@ def test_the_bench_grows_what_the_pipelines_gate_removes():
 
     points, scores, _, _ = scored_scan()
     gate = RegionGate(min_size=100, near_steps=None, unit="points")
-    masks = grown_masks(points, scores, gate, cores=[0.55], drops=[0.0, 0.2])
+    masks = grown_masks(points, scores, gate, cores=[0.45, 0.55], drops=[0.0, 0.1, 0.2])
     step = angular_step_deg(points)
-    for drop in (0.0, 0.2):
-        shipped = gate if drop == 0 else gate.model_copy(update={"core_margin": drop})
-        gated_scores, _ = gate_scores(points, scores, 0.55 - drop, shipped, step_deg=step)
-        assert np.array_equal(masks[(drop, 0.55)], gated_scores >= 0.55 - drop)
+    for core in (0.45, 0.55):
+        for drop in (0.0, 0.1, 0.2):
+            shipped = gate if drop == 0 else gate.model_copy(update={"core_margin": drop})
+            threshold = round(core - drop, 3)
+            gated_scores, _ = gate_scores(points, scores, threshold, shipped, step_deg=step)
+            assert masks[(drop, core)].any()
+            assert np.array_equal(masks[(drop, core)], gated_scores >= threshold)
 
 
 def test_the_oracle_removes_a_region_whole_where_most_of_it_is_virtual():
@@ -58,3 +62,19 @@ def test_the_oracle_removes_a_region_whole_where_most_of_it_is_virtual():
     removed = oracle_removed(points, scores, labels, 0.35, step_deg=0.3)
     assert removed[b:b + g].all()        # one region of 900, two thirds virtual: removed whole
     assert not removed[b + g:].any() and not removed[:b].any()
+
+
+def test_pairs_below_the_lowest_threshold_are_left_out_and_the_rest_are_the_same_masks():
+    import numpy as np
+
+    from bench.region_growth import grown_masks
+    from model.config import RegionGate
+    from tests.test_ghost_regions import scored_scan
+
+    points, scores, _, _ = scored_scan()
+    gate = RegionGate(min_size=100, near_steps=None, unit="points")
+    every = grown_masks(points, scores, gate, cores=[0.45, 0.55], drops=[0.0, 0.1, 0.2])
+    some = grown_masks(points, scores, gate, cores=[0.45, 0.55], drops=[0.0, 0.1, 0.2], lowest=0.4)
+    assert set(some) == {(0.0, 0.45), (0.0, 0.55), (0.1, 0.55)}
+    for key, mask in some.items():
+        assert np.array_equal(mask, every[key])
