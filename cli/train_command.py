@@ -165,12 +165,12 @@ def run_train(args: argparse.Namespace) -> int:
 def run_finetune(args: argparse.Namespace) -> int:
     import torch
 
-    from model.checkpoint import load_bundle
+    from model.checkpoint import load_bundle, require_one_head_set
     from model.clean import set_cpu_threads
 
     set_cpu_threads()
     torch.manual_seed(0)
-    base = load_bundle(args.model)
+    base = require_one_head_set(load_bundle(args.model), "vpr finetune")
     base.network.train()
     config = _train_config(args, lr=args.lr)
     if base.vote is not None and not args.vote and not args.quiet:

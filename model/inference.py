@@ -59,14 +59,34 @@ def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarra
     return prob, cell_feats.numpy()
 
 
+# The rules a bundle's heads judge by; with several head sets (ModelBundle.more_heads), their mean.
+HEAD_RULES = ("refined", "voted")
+
+
+def _mean(scores: list[np.ndarray]) -> np.ndarray:
+    total = scores[0].astype(np.float32, copy=True)
+    for more in scores[1:]:
+        total += more
+    return total / np.float32(len(scores))
+
+
 @torch.inference_mode()
 def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
                  cell_feats: np.ndarray, rule: str | None = None, rank: np.ndarray | None = None) -> np.ndarray:
     """The probability of being virtual for every input point, in input order (rule: the bundle's
     unprojection unless given; "refined" needs a bundle with a refinement head, "voted" one with
-    a refinement head and a vote head). `rank`: the points' intensity ranks in the map's sorted
-    order (model.intensity.sorted_rank), read by the bundle's intensity heads if it has any."""
+    a refinement head and a vote head; a bundle with several head sets gives the mean of theirs).
+    `rank`: the points' intensity ranks in the map's sorted order (model.intensity.sorted_rank),
+    read by the bundle's intensity heads if it has any."""
     rule = rule or bundle.pipeline.unprojection
+    if rule in HEAD_RULES and bundle.more_heads:
+        return _mean([_one_set_scores(view, prepared, prob, cell_feats, rule, rank) for view in bundle.head_sets()])
+    return _one_set_scores(bundle, prepared, prob, cell_feats, rule, rank)
+
+
+def _one_set_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
+                    cell_feats: np.ndarray, rule: str, rank: np.ndarray | None) -> np.ndarray:
+    """score_points by the bundle's own heads (its first head set)."""
     layer_map = prepared.layer_map
     if rule == "eq5":
         return unproject_eq5(layer_map, prob)
@@ -86,8 +106,22 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
 def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
                    rules: list[str | None], rank: np.ndarray | None = None) -> dict[str | None, np.ndarray]:
     """score_points for each of `rules` on one map (None: the bundle's own rule), keyed as given.
-    Where both "refined" and "voted" are asked for, the refinement head, most of their cost, runs
-    once: the vote re-judges a copy of its scores (validation and `vpr evaluate` score both)."""
+    Where both "refined" and "voted" are asked for, each head set's refinement head, most of their
+    cost, runs once: the vote re-judges a copy of its scores (validation and `vpr evaluate` score
+    both). The cell rules do not depend on the heads and are computed once."""
+    if not bundle.more_heads:
+        return _one_set_by_rule(bundle, prepared, prob, cell_feats, rules, rank)
+    by_heads = [rule for rule in rules if (rule or bundle.pipeline.unprojection) in HEAD_RULES]
+    out = _one_set_by_rule(bundle, prepared, prob, cell_feats, [r for r in rules if r not in by_heads], rank)
+    if by_heads:
+        per_set = [_one_set_by_rule(view, prepared, prob, cell_feats, by_heads, rank) for view in bundle.head_sets()]
+        out.update({rule: _mean([scores[rule] for scores in per_set]) for rule in by_heads})
+    return out
+
+
+def _one_set_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
+                     rules: list[str | None], rank: np.ndarray | None) -> dict[str | None, np.ndarray]:
+    """scores_by_rule by the bundle's own heads (its first head set)."""
     wanted = {rule: rule or bundle.pipeline.unprojection for rule in rules}
     share = ({"refined", "voted"} <= set(wanted.values()) and bundle.refinement is not None
              and bundle.vote is not None)
@@ -100,7 +134,7 @@ def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         elif refined is not None and rule == "voted":
             out[key] = scatter_to_input(prepared.layer_map, voted_sorted_scores(bundle, prepared, refined, brightness))
         else:
-            out[key] = score_points(bundle, prepared, prob, cell_feats, rule, rank)
+            out[key] = _one_set_scores(bundle, prepared, prob, cell_feats, rule, rank)
     return out
 
 
@@ -108,7 +142,7 @@ def reads_intensity(bundle: ModelBundle, rank: np.ndarray | None, rule: str | No
     """Whether scoring with `rule` (the bundle's own unless given) reads the scan's intensity."""
     rule = rule or bundle.pipeline.unprojection
     return rank is not None and ((rule == "voted" and bundle.vote_intensity is not None)
-                                 or (rule in ("refined", "voted") and bundle.refinement_intensity is not None))
+                                 or (rule in HEAD_RULES and bundle.refinement_intensity is not None))
 
 
 def intensity_tables(bundle: ModelBundle, prepared: PreparedMap, rank: np.ndarray | None) -> IntensityTables | None:

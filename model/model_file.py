@@ -22,6 +22,10 @@ from model.config import PipelineConfig
 from model.network_config import NetworkConfig
 
 FORMAT = "vpr-model/1"
+# A file with more than one head set (model/checkpoint.py, HeadSet): a vpr that knows only FORMAT
+# would judge with the first set alone, so such files say they need this one.
+FORMAT_HEAD_SETS = "vpr-model/2"
+FORMATS = (FORMAT, FORMAT_HEAD_SETS)
 DEFAULT_MODEL = Path(__file__).resolve().parent / "weights" / "default.pt"
 
 # Classes other than torch's that a payload pickles: state dicts are OrderedDicts.
@@ -64,10 +68,12 @@ class _SettingsUnpickler(pickle.Unpickler):
 
 def header_of(payload: dict) -> ModelHeader:
     """The settings of a vpr payload (torch.load's, or the tensor-free one read_header unpickles)."""
+    head_sets = [payload, *payload.get("more_heads", [])]
     return ModelHeader(
         name=str(payload["name"]), pipeline=PipelineConfig(**payload["pipeline"]),
         network=NetworkConfig(**payload["network_config"]),
-        reads_intensity=payload.get("vote_intensity") is not None or payload.get("refinement_intensity") is not None)
+        reads_intensity=any(heads.get("vote_intensity") is not None or heads.get("refinement_intensity") is not None
+                            for heads in head_sets))
 
 
 def read_header(path: Path) -> ModelHeader | None:
@@ -80,7 +86,7 @@ def read_header(path: Path) -> ModelHeader | None:
                 return None
             with archive.open(names[0]) as handle:
                 payload = _SettingsUnpickler(handle).load()
-        if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        if not isinstance(payload, dict) or payload.get("format") not in FORMATS:
             return None
         return header_of(payload)
     except (OSError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError, KeyError, TypeError, ValueError,

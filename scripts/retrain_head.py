@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from cli.inputs import labelled_files
-from model.checkpoint import load_bundle, save_bundle
+from model.checkpoint import load_bundle, require_one_head_set, save_bundle
 from model.clean import set_cpu_threads
 from model.refinement import MIRROR_COLUMNS, MIRROR_VERSION
 from model.training import SampleLoader, TrainConfig, calibrate_and_validate, train_refinement
@@ -55,7 +55,7 @@ def main() -> None:
         parser.error(f"--min-range must be 0 or more metres, got {args.min_range}")
     set_cpu_threads()
     started = time.perf_counter()
-    base = load_bundle(args.model)
+    base = require_one_head_set(load_bundle(args.model), "retrain_head.py")
     origin = {"name": base.name, "sha256": base.sha256}
     config = TrainConfig(**{**base.metadata.get("train_config", {}), "refine_steps": args.steps,
                             "refine_hidden": args.hidden, "refine_activation": args.activation,

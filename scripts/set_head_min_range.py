@@ -24,7 +24,8 @@ args = parser.parse_args()
 if args.min_range < 0:
     raise SystemExit(f"error: --min-range must be 0 or more metres, got {args.min_range}")
 bundle = load_bundle(args.model)
-heads = [head for head in (bundle.refinement, bundle.refinement_intensity) if head is not None]
+heads = [head for view in bundle.head_sets() for head in (view.refinement, view.refinement_intensity)
+         if head is not None]   # every head set's
 if not heads:
     raise SystemExit(f"error: {args.model} has no refinement head")
 for head in heads:

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from cli.inputs import labelled_files
-from model.checkpoint import load_bundle, save_bundle
+from model.checkpoint import load_bundle, require_one_head_set, save_bundle
 from model.clean import set_cpu_threads
 from model.training import SampleLoader, calibrate_and_validate, load_labelled_intensity
 from model.vote_training import VOTE_HIDDEN, VOTE_POINTS_PER_SCAN, VOTE_STEPS, calibrate_intensity_vote, train_vote
@@ -42,7 +42,7 @@ def main() -> None:
     args = parser.parse_args()
     set_cpu_threads()
     started = time.perf_counter()
-    bundle = load_bundle(args.model)
+    bundle = require_one_head_set(load_bundle(args.model), "train_vote.py")
     origin = {"name": bundle.name, "sha256": bundle.sha256}
     scans, val_paths = labelled_files(args.scans), labelled_files(args.val)
     loader = SampleLoader(bundle.pipeline, bundle.network.config.path_levels, None)
