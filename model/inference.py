@@ -63,13 +63,6 @@ def predict_cells(bundle: ModelBundle, prepared: PreparedMap) -> tuple[np.ndarra
 HEAD_RULES = ("refined", "voted")
 
 
-def _mean(scores: list[np.ndarray]) -> np.ndarray:
-    total = scores[0].astype(np.float32, copy=True)
-    for more in scores[1:]:
-        total += more
-    return total / np.float32(len(scores))
-
-
 @torch.inference_mode()
 def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
                  cell_feats: np.ndarray, rule: str | None = None, rank: np.ndarray | None = None) -> np.ndarray:
@@ -79,28 +72,39 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     `rank`: the points' intensity ranks in the map's sorted order (model.intensity.sorted_rank),
     read by the bundle's intensity heads if it has any."""
     rule = rule or bundle.pipeline.unprojection
-    if rule in HEAD_RULES and bundle.more_heads:
-        return _mean([_one_set_scores(view, prepared, prob, cell_feats, rule, rank) for view in bundle.head_sets()])
-    return _one_set_scores(bundle, prepared, prob, cell_feats, rule, rank)
-
-
-def _one_set_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
-                    cell_feats: np.ndarray, rule: str, rank: np.ndarray | None) -> np.ndarray:
-    """score_points by the bundle's own heads (its first head set)."""
     layer_map = prepared.layer_map
     if rule == "eq5":
         return unproject_eq5(layer_map, prob)
     if rule == "nearest_sampled":
         return unproject_nearest_sampled(layer_map, prob)
+    if rule not in HEAD_RULES:
+        raise ValueError(f"unknown unprojection rule {rule!r}")
+    if rule == "voted" and bundle.vote is None:
+        raise ValueError(f"model {bundle.name!r} has no vote head; use refined, eq5 or nearest_sampled")
+    # One set of intensity tables for every head set: they read the same map.
     brightness = intensity_tables(bundle, prepared, rank)
-    if rule == "refined":
-        return scatter_to_input(layer_map, refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness))
-    if rule == "voted":
-        if bundle.vote is None:
-            raise ValueError(f"model {bundle.name!r} has no vote head; use refined, eq5 or nearest_sampled")
-        refined = refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness)
-        return scatter_to_input(layer_map, voted_sorted_scores(bundle, prepared, refined, brightness, in_place=True))
-    raise ValueError(f"unknown unprojection rule {rule!r}")
+    return scatter_to_input(layer_map, head_sorted_scores(bundle, prepared, prob, cell_feats, rule, brightness))
+
+
+def head_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
+                       rule: str, brightness: IntensityTables | None) -> np.ndarray:
+    """`rule`'s ("refined" or "voted") score of every kept point in the map's sorted order. With
+    several head sets, their mean, summed into the first set's array one set at a time and kept in
+    sorted order until the one scatter: at 10M points each set's scores are 40 MB, and holding a
+    second array took `vpr clean` to within a few MB of its 2 GB (docs/PERFORMANCE.md)."""
+    total = None
+    for view in bundle.head_sets():
+        scores = refined_sorted_scores(view, prepared, prob, cell_feats, brightness)
+        if rule == "voted":
+            scores = voted_sorted_scores(view, prepared, scores, brightness, in_place=True)
+        if total is None:
+            total = scores
+        else:
+            total += scores
+        del scores
+    if bundle.more_heads:
+        total /= np.float32(len(bundle.more_heads) + 1)
+    return total
 
 
 def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
@@ -108,34 +112,25 @@ def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
     """score_points for each of `rules` on one map (None: the bundle's own rule), keyed as given.
     Where both "refined" and "voted" are asked for, each head set's refinement head, most of their
     cost, runs once: the vote re-judges a copy of its scores (validation and `vpr evaluate` score
-    both). The cell rules do not depend on the heads and are computed once."""
-    if not bundle.more_heads:
-        return _one_set_by_rule(bundle, prepared, prob, cell_feats, rules, rank)
-    by_heads = [rule for rule in rules if (rule or bundle.pipeline.unprojection) in HEAD_RULES]
-    out = _one_set_by_rule(bundle, prepared, prob, cell_feats, [r for r in rules if r not in by_heads], rank)
-    if by_heads:
-        per_set = [_one_set_by_rule(view, prepared, prob, cell_feats, by_heads, rank) for view in bundle.head_sets()]
-        out.update({rule: _mean([scores[rule] for scores in per_set]) for rule in by_heads})
-    return out
-
-
-def _one_set_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
-                     rules: list[str | None], rank: np.ndarray | None) -> dict[str | None, np.ndarray]:
-    """scores_by_rule by the bundle's own heads (its first head set)."""
+    both)."""
     wanted = {rule: rule or bundle.pipeline.unprojection for rule in rules}
-    share = ({"refined", "voted"} <= set(wanted.values()) and bundle.refinement is not None
-             and bundle.vote is not None)
-    brightness = intensity_tables(bundle, prepared, rank) if share else None
-    refined = refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness) if share else None
-    out = {}
-    for key, rule in wanted.items():
-        if refined is not None and rule == "refined":
-            out[key] = scatter_to_input(prepared.layer_map, refined)
-        elif refined is not None and rule == "voted":
-            out[key] = scatter_to_input(prepared.layer_map, voted_sorted_scores(bundle, prepared, refined, brightness))
-        else:
-            out[key] = _one_set_scores(bundle, prepared, prob, cell_feats, rule, rank)
-    return out
+    if not ({"refined", "voted"} <= set(wanted.values()) and bundle.refinement is not None
+            and bundle.vote is not None):
+        return {key: score_points(bundle, prepared, prob, cell_feats, rule, rank) for key, rule in wanted.items()}
+    brightness = intensity_tables(bundle, prepared, rank)
+    totals: dict[str, np.ndarray] = {}
+    for view in bundle.head_sets():
+        refined = refined_sorted_scores(view, prepared, prob, cell_feats, brightness)
+        for rule, scores in (("voted", voted_sorted_scores(view, prepared, refined, brightness)), ("refined", refined)):
+            if rule in totals:
+                totals[rule] += scores
+            else:
+                totals[rule] = scores
+    if bundle.more_heads:
+        for total in totals.values():
+            total /= np.float32(len(bundle.more_heads) + 1)
+    return {key: scatter_to_input(prepared.layer_map, totals[rule]) if rule in totals
+            else score_points(bundle, prepared, prob, cell_feats, rule, rank) for key, rule in wanted.items()}
 
 
 def reads_intensity(bundle: ModelBundle, rank: np.ndarray | None, rule: str | None = None) -> bool:
