@@ -26,7 +26,7 @@ class HeadSet:
     """A further set of point heads on a bundle's network. Each set judges the same map and cell
     features with its own refinement heads and votes, and the rules "refined" and "voted" average
     the sets' scores (model/inference.py): two head runs of one recipe err in different places
-    (docs/RESULTS.md, "Two heads judging together under v44's gate"). A set has the same heads as
+    (docs/RESULTS.md, "Two head sets in one model file"). A set has the same heads as
     the bundle's own, so every rule the bundle allows is averaged over all of them."""
     refinement: RefinementHead | None = None
     refinement_intensity: RefinementHead | None = None

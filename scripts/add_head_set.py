@@ -1,7 +1,6 @@
 """Write a copy of a model file that holds another model's heads as a further head set, the weights
 unchanged: both sets judge the one network's map, and the rules "refined" and "voted" average
-their scores (model/checkpoint.py, HeadSet; docs/RESULTS.md, "Two heads judging together under
-v44's gate").
+their scores (model/checkpoint.py, HeadSet; docs/RESULTS.md, "Two head sets in one model file").
 
     PYTHONPATH=. .venv/bin/python scripts/add_head_set.py runs/cpu_v44.pt runs/v41c.pt \
         -o runs/cpu_v45_sets.pt --name vpr-cpu-v45
