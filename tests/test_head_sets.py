@@ -144,3 +144,17 @@ def test_add_head_set_joins_files_that_share_a_network_and_refuses_others(tmp_pa
     assert refused.returncode != 0 and "the networks' weights differ" in refused.stderr
     again = run_script("add_head_set.py", paths["joined"], paths["joined"], "-o", tmp_path / "y.pt", "--name", "y")
     assert again.returncode != 0 and "holds 2 head sets; add one set at a time" in again.stderr
+
+
+def test_cleaning_with_two_sets_removes_what_their_mean_puts_at_the_threshold():
+    from model.clean import clean_points
+
+    first = with_vote(plumbing_bundle(), 1)
+    both = joined(first, other_heads(first, 2))
+    points, _ = mirror_room()
+    mean, _ = scored(both, "voted")
+    threshold = float(np.quantile(mean, 0.9))        # the untrained heads' scores: some points above
+    result = clean_points(points, both, threshold=threshold)
+    np.testing.assert_allclose(result.scores, mean, atol=1e-6)
+    assert result.labels.any() and not result.labels.all()
+    np.testing.assert_array_equal(result.labels, (result.scores >= threshold).astype(np.uint8))
