@@ -32,7 +32,7 @@ import numpy as np
 from bench.region_gate import F1_TIE, held_out, metrics, pooled, set_counts
 from model.checkpoint import load_bundle
 from model.config import RegionGate
-from model.ghost_regions import angular_step_deg, kept_as_ghosts, region_labels
+from model.ghost_regions import Linked, angular_step_deg, gated_linked, grown_linked, linked
 from model.threshold_rule import DEFAULT_MAX_REMOVED_PERCENT, choose
 
 CORES = (0.30, 0.35, 0.40, 0.45, 0.50, 0.55)
@@ -50,35 +50,25 @@ def grown_masks(points: np.ndarray, scores: np.ndarray, gate: RegionGate, cores,
     What model.ghost_regions.gated and grown give, with each level's points linked once: pairs
     (core, drop) that share a level c - d, or a core that is another pair's lower level, share it."""
     step = angular_step_deg(points)
-    linked: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+    cache: dict[float, Linked] = {}
 
-    def regions_at(level: float) -> tuple[np.ndarray, np.ndarray]:
-        """(the points at `level` or above, their region labels), linked among themselves."""
-        if level not in linked:
-            where = np.flatnonzero(scores >= level)
-            linked[level] = where, region_labels(np.asarray(points[where, :3], dtype=np.float64), step)
-        return linked[level]
+    def regions_at(level: float) -> Linked:
+        if level not in cache:
+            cache[level] = linked(points, scores >= level, step)
+        return cache[level]
 
     out = {}
     for core in cores:
         if not any(in_family(core, drop, lowest) for drop in drops):
             continue
-        where, region = regions_at(core)
-        seeds = np.zeros(len(scores), dtype=bool)
-        if len(where):
-            flagged = np.asarray(points[where, :3], dtype=np.float64)
-            seeds[where[kept_as_ghosts(flagged, np.bincount(region)[region], gate, step)]] = True
+        seeds = gated_linked(regions_at(core), len(scores), gate, step)
         for drop in drops:
             if not in_family(core, drop, lowest):
                 continue
-            if drop == 0:
+            if drop == 0 or not seeds.any():     # nothing to grow from: no level below to link
                 out[(drop, core)] = seeds
-                continue
-            mask = np.zeros_like(seeds)
-            if seeds.any():
-                below, their_region = regions_at(round(core - drop, 3))
-                mask[below[np.isin(their_region, their_region[seeds[below]])]] = True
-            out[(drop, core)] = mask
+            else:
+                out[(drop, core)] = grown_linked(regions_at(round(core - drop, 3)), seeds)
     return out
 
 

@@ -22,6 +22,8 @@ per pixel of a coarse panorama, so it needs nothing the file may not have.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from model.config import RegionGate
@@ -179,17 +181,46 @@ def kept_as_ghosts(flagged: np.ndarray, sizes: np.ndarray, gate: RegionGate, ste
     return keep
 
 
+class Linked(NamedTuple):
+    """Some of a scan's points linked into regions among themselves: their positions in the scan,
+    their coordinates and their region labels (region_labels)."""
+    where: np.ndarray
+    xyz: np.ndarray
+    region: np.ndarray
+
+
+def linked(points: np.ndarray, mask: np.ndarray, step_deg: float) -> Linked:
+    """The points in `mask` (a boolean mask of the scan's points), linked among themselves."""
+    where = np.flatnonzero(mask)
+    xyz = np.asarray(points[where, :3], dtype=np.float64)
+    return Linked(where, xyz, region_labels(xyz, step_deg))
+
+
+def gated_linked(regions: Linked, points_in_scan: int, gate: RegionGate, step_deg: float) -> np.ndarray:
+    """gated() of points already linked: the mask of those the gate lets go."""
+    out = np.zeros(points_in_scan, dtype=bool)
+    if len(regions.where):
+        sizes = np.bincount(regions.region)[regions.region]
+        out[regions.where[kept_as_ghosts(regions.xyz, sizes, gate, step_deg)]] = True
+    return out
+
+
+def grown_linked(regions: Linked, seeds: np.ndarray) -> np.ndarray:
+    """grown() of candidates already linked: those whose region holds a seed."""
+    out = np.zeros_like(seeds)
+    if len(regions.where) and seeds.any():
+        region = regions.region
+        out[regions.where[np.isin(region, region[seeds[regions.where]])]] = True
+    return out
+
+
 def gated(points: np.ndarray, removed: np.ndarray, gate: RegionGate, step_deg: float | None = None) -> np.ndarray:
     """`removed` (a boolean mask of the scan's points) less the specks the gate keeps."""
     removed = np.asarray(removed, dtype=bool)
-    where = np.flatnonzero(removed)
-    out = np.zeros_like(removed)
-    if len(where) == 0:
-        return out
+    if not removed.any():
+        return np.zeros_like(removed)
     step = angular_step_deg(points) if step_deg is None else step_deg
-    flagged = np.asarray(points[where, :3], dtype=np.float64)
-    out[where[kept_as_ghosts(flagged, region_sizes(flagged, step), gate, step)]] = True
-    return out
+    return gated_linked(linked(points, removed, step), len(removed), gate, step)
 
 
 def core_level(threshold: float, gate: RegionGate) -> float:
@@ -203,13 +234,9 @@ def core_level(threshold: float, gate: RegionGate) -> float:
 def grown(points: np.ndarray, candidates: np.ndarray, seeds: np.ndarray, step_deg: float) -> np.ndarray:
     """The candidate points (a mask) whose region, linked among the candidates alone, holds a seed
     (a mask within the candidates): a ghost's fringe below its core's scores goes with it."""
-    where = np.flatnonzero(candidates)
-    out = np.zeros_like(candidates)
-    if len(where) == 0 or not seeds.any():
-        return out
-    region = region_labels(np.asarray(points[where, :3], dtype=np.float64), step_deg)
-    out[where[np.isin(region, region[seeds[where]])]] = True
-    return out
+    if not candidates.any() or not seeds.any():
+        return np.zeros_like(candidates)
+    return grown_linked(linked(points, candidates, step_deg), seeds)
 
 
 def gate_removed(points: np.ndarray, scores: np.ndarray, threshold: float, gate: RegionGate,

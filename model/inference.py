@@ -83,52 +83,51 @@ def score_points(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,
         raise ValueError(f"model {bundle.name!r} has no vote head; use refined, eq5 or nearest_sampled")
     # One set of intensity tables for every head set: they read the same map.
     brightness = intensity_tables(bundle, prepared, rank)
-    return scatter_to_input(layer_map, head_sorted_scores(bundle, prepared, prob, cell_feats, rule, brightness))
+    return scatter_to_input(layer_map, head_sorted_scores(bundle, prepared, prob, cell_feats, {rule}, brightness)[rule])
 
 
 def head_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
-                       rule: str, brightness: IntensityTables | None) -> np.ndarray:
-    """`rule`'s ("refined" or "voted") score of every kept point in the map's sorted order. With
-    several head sets, their mean, summed into the first set's array one set at a time and kept in
-    sorted order until the one scatter: at 10M points each set's scores are 40 MB, and holding a
-    second array took `vpr clean` to within a few MB of its 2 GB (docs/PERFORMANCE.md)."""
-    total = None
+                       rules: set[str], brightness: IntensityTables | None) -> dict[str, np.ndarray]:
+    """{rule: score of every kept point in the map's sorted order} for `rules` (of HEAD_RULES).
+    With several head sets, their mean, summed into the first set's arrays one set at a time and
+    kept in sorted order until the caller's one scatter: at 10M points each set's scores are 40 MB,
+    and holding a second array took `vpr clean` to within a few MB of its 2 GB (docs/PERFORMANCE.md)."""
+    totals: dict[str, np.ndarray] = {}
     for view in bundle.head_sets():
-        scores = refined_sorted_scores(view, prepared, prob, cell_feats, brightness)
-        if rule == "voted":
-            scores = voted_sorted_scores(view, prepared, scores, brightness, in_place=True)
-        if total is None:
-            total = scores
-        else:
-            total += scores
+        for rule, scores in _one_set_sorted_scores(view, prepared, prob, cell_feats, rules, brightness).items():
+            if rule in totals:
+                totals[rule] += scores
+            else:
+                totals[rule] = scores
         del scores
     if bundle.more_heads:
-        total /= np.float32(len(bundle.more_heads) + 1)
-    return total
+        for total in totals.values():
+            total /= np.float32(len(bundle.more_heads) + 1)
+    return totals
+
+
+def _one_set_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
+                           rules: set[str], brightness: IntensityTables | None) -> dict[str, np.ndarray]:
+    """head_sorted_scores by the bundle's own heads: the refinement head, most of the cost, runs
+    once; the vote re-judges its scores in place, or a copy of them where "refined" is wanted too."""
+    refined = refined_sorted_scores(bundle, prepared, prob, cell_feats, brightness)
+    out = {}
+    if "voted" in rules:
+        out["voted"] = voted_sorted_scores(bundle, prepared, refined, brightness, in_place="refined" not in rules)
+    if "refined" in rules:
+        out["refined"] = refined
+    return out
 
 
 def scores_by_rule(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray, cell_feats: np.ndarray,
                    rules: list[str | None], rank: np.ndarray | None = None) -> dict[str | None, np.ndarray]:
     """score_points for each of `rules` on one map (None: the bundle's own rule), keyed as given.
-    Where both "refined" and "voted" are asked for, each head set's refinement head, most of their
-    cost, runs once: the vote re-judges a copy of its scores (validation and `vpr evaluate` score
-    both)."""
+    Where both "refined" and "voted" are asked for, each head set's refinement head runs once for
+    both (validation and `vpr evaluate` score both)."""
     wanted = {rule: rule or bundle.pipeline.unprojection for rule in rules}
-    if not ({"refined", "voted"} <= set(wanted.values()) and bundle.refinement is not None
-            and bundle.vote is not None):
-        return {key: score_points(bundle, prepared, prob, cell_feats, rule, rank) for key, rule in wanted.items()}
-    brightness = intensity_tables(bundle, prepared, rank)
-    totals: dict[str, np.ndarray] = {}
-    for view in bundle.head_sets():
-        refined = refined_sorted_scores(view, prepared, prob, cell_feats, brightness)
-        for rule, scores in (("voted", voted_sorted_scores(view, prepared, refined, brightness)), ("refined", refined)):
-            if rule in totals:
-                totals[rule] += scores
-            else:
-                totals[rule] = scores
-    if bundle.more_heads:
-        for total in totals.values():
-            total /= np.float32(len(bundle.more_heads) + 1)
+    both = set(HEAD_RULES) <= set(wanted.values()) and bundle.refinement is not None and bundle.vote is not None
+    totals = (head_sorted_scores(bundle, prepared, prob, cell_feats, set(HEAD_RULES),
+                                 intensity_tables(bundle, prepared, rank)) if both else {})
     return {key: scatter_to_input(prepared.layer_map, totals[rule]) if rule in totals
             else score_points(bundle, prepared, prob, cell_feats, rule, rank) for key, rule in wanted.items()}
 
