@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
+from bench.proc_status import status_kb
 from model.path_attention import dense_path_attention, keys_to_csr, sparse_path_attention
 
 NONEMPTY_FRACTION = 0.25  # share of pixels with a reflection path
@@ -73,7 +74,7 @@ def measure(run: Callable[[], object], repeats: int, budget_s: float) -> Measure
     """Median wall time of `run`, and the peak resident memory its first run adds."""
     base_kb = _reset_peak_rss()
     times = [_seconds(run)]
-    peak_mb = (_status_kb("VmHWM") - base_kb) / 1024
+    peak_mb = (status_kb("VmHWM") - base_kb) / 1024
     while len(times) < repeats and sum(times) < budget_s:
         times.append(_seconds(run))
     return Measurement(statistics.median(times) * 1e3, len(times), peak_mb)
@@ -95,13 +96,7 @@ def _reset_peak_rss() -> int:
     ctypes.CDLL("libc.so.6").malloc_trim(0)
     with open("/proc/self/clear_refs", "w") as f:
         f.write("5")  # 5 = reset the peak RSS (VmHWM)
-    return _status_kb("VmRSS")
-
-
-def _status_kb(field: str) -> int:
-    with open("/proc/self/status") as f:
-        line = next(line for line in f if line.startswith(field + ":"))
-    return int(line.split()[1])
+    return status_kb("VmRSS")
 
 
 # Peak memory of the dense reference in gathered (P, K, Hh, d) tensors, measured at P=16384:

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.proc_status import status_kb
+
 
 # The scanner's position in the generated files' (projected, site) frame.
 SITE_OFFSET = np.array([500000.0, 4000000.0, 100.0])
@@ -65,11 +67,7 @@ def generate(folder: Path, millions: float) -> dict[str, Path]:
 
 
 def peak_mb() -> float:
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+    return status_kb("VmHWM") / 1024
 
 
 def run_case(case: str, path: Path) -> None:

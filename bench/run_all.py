@@ -2,6 +2,6 @@
 import subprocess
 import sys
 
-for module in ("bench.pipeline_bench", "bench.attention_bench", "bench.formats_bench"):
+for module in ("bench.pipeline_bench", "bench.memory_stages", "bench.attention_bench", "bench.formats_bench"):
     print(f"\n## {module}\n", flush=True)
     subprocess.run([sys.executable, "-m", module], check=True)

@@ -54,8 +54,10 @@ def clean_points(points: np.ndarray, bundle: ModelBundle, origin=(0.0, 0.0, 0.0)
     above the threshold goes)."""
     points = check_points(points)
     origin = np.asarray(origin, dtype=np.float64)
-    # Subtracting a zero origin would copy the whole cloud (240 MB at 10M points) for nothing.
-    local = points.astype(np.float64, copy=False)
+    # A float32 scan stays float32: every stage gathers the points it needs and computes in
+    # float64 (the same values: float32 -> float64 is exact), and a float64 copy of a 10M-point
+    # scan is 240 MB. Subtracting a zero origin would copy the whole cloud for nothing.
+    local = points if points.dtype in (np.float32, np.float64) else points.astype(np.float64)
     if origin.any():
         local = local - origin
     band = bundle.preparation.elevation_band_deg
@@ -143,7 +145,7 @@ def far_from_origin(points: np.ndarray) -> str | None:
     position (FAR_FROM_ORIGIN_M), else None."""
     if not len(points):
         return None
-    distance = float(np.linalg.norm(points.mean(axis=0)))
+    distance = float(np.linalg.norm(points.mean(axis=0, dtype=np.float64)))
     if distance <= FAR_FROM_ORIGIN_M:
         return None
     return (f"the points' centroid is {distance / 1000:.1f} km from (0, 0, 0), the assumed sensor origin "
@@ -164,7 +166,9 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
         result = CleanResult(np.zeros(0, np.float32), np.zeros(0, np.uint8), threshold, 0)
     else:
         local, warnings = station_points(scan, station, origin)
-        station_intensity = None if intensity is None else intensity[station.index]
+        # The whole scan in file order needs no copy of its intensity.
+        whole = scan.is_one_implicit_station()
+        station_intensity = intensity if intensity is None or whole else intensity[station.index]
         result = clean_points(local, bundle, threshold=threshold, progress=progress, intensity=station_intensity,
                               region_gate=region_gate)
         result.warnings = warnings + result.warnings

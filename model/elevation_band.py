@@ -35,9 +35,11 @@ def inside_band(points: np.ndarray, band: tuple[float, float] | None) -> np.ndar
         return None
     # z against r sin(edge), not arcsin per point, and in place: fresh 80 MB arrays at 10M points
     # cost more in page faults than the arithmetic.
+    # Squared in float64 whatever the points' precision: float32 squares put points straight
+    # overhead a rounding above their own range, outside a band that ends at +90.
     ranges = np.square(points[:, 0], dtype=np.float64)
-    ranges += np.square(points[:, 1])
-    ranges += np.square(points[:, 2])
+    ranges += np.square(points[:, 1], dtype=np.float64)
+    ranges += np.square(points[:, 2], dtype=np.float64)
     np.sqrt(ranges, out=ranges)
     z = points[:, 2]
     inside = z >= ranges * np.sin(np.radians(band[0]))

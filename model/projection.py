@@ -15,6 +15,8 @@ from model.errors import ScanInputError
 DEFAULT_HEIGHT = 256
 DEFAULT_WIDTH = 512
 DEFAULT_REF_DISTS = 5.0 * np.arange(1, 33)  # d_i = 5, 10, ..., 160 m (L = 32)
+# LayerMap keeps each point's layers as int16.
+MAX_LAYERS = 2**15 - 1
 
 
 def check_points(points: np.ndarray) -> np.ndarray:
@@ -37,8 +39,8 @@ def check_points(points: np.ndarray) -> np.ndarray:
 class Projection:
     """Eq. 1 for every input point. `u`, `v` are -1 where the point was dropped (zero range)."""
 
-    u: np.ndarray       # (N,) int64 column: azimuth
-    v: np.ndarray       # (N,) int64 row: elevation, row 0 at the zenith
+    u: np.ndarray       # (N,) int32 column: azimuth
+    v: np.ndarray       # (N,) int32 row: elevation, row 0 at the zenith
     ranges: np.ndarray  # (N,) float64 ||p||
     kept: np.ndarray    # (N,) bool, False for zero-range points
     height: int
@@ -51,7 +53,7 @@ class Projection:
     @property
     def pixel(self) -> np.ndarray:
         """Flat pixel index v * W + u (-1 for dropped points)."""
-        return np.where(self.kept, self.v * self.width + self.u, -1)
+        return np.where(self.kept, self.v.astype(np.int64) * self.width + self.u, -1)
 
 
 def angles_to_pixels(azimuth: np.ndarray, elevation: np.ndarray, height: int, width: int,
@@ -67,18 +69,28 @@ def angles_to_pixels(azimuth: np.ndarray, elevation: np.ndarray, height: int, wi
             np.minimum(np.floor(v).astype(np.int64), height - 1))
 
 
+# Points projected at a time: the float64 copy and the angles of a 10M-point float32 scan at once
+# were 0.5 GB of temporaries (docs/PERFORMANCE.md, "Memory"); a million rows keep them at 50 MB.
+PROJECT_CHUNK = 1 << 20
+
+
 def project(points: np.ndarray, height: int = DEFAULT_HEIGHT, width: int = DEFAULT_WIDTH) -> Projection:
-    """Eq. 1 for every point (atan2 for the azimuth: full circle). Zero-range points are dropped."""
+    """Eq. 1 for every point (atan2 for the azimuth: full circle), in float64 whatever the input's
+    precision. Zero-range points are dropped. Pixels are int32: a map has far fewer than 2**31."""
     points = check_points(points)
-    p = points.astype(np.float64, copy=False)
-    ranges = np.sqrt(np.einsum("ij,ij->i", p, p))
-    kept = ranges > 0.0
-    safe = np.where(kept, ranges, 1.0)
-    azimuth = np.arctan2(p[:, 1], p[:, 0])
-    elevation = np.arcsin(np.clip(p[:, 2] / safe, -1.0, 1.0))
-    u, v = angles_to_pixels(azimuth, elevation, height, width)
-    u = np.where(kept, u, -1)
-    v = np.where(kept, v, -1)
+    count = len(points)
+    u, v = np.empty(count, np.int32), np.empty(count, np.int32)
+    ranges, kept = np.empty(count, np.float64), np.empty(count, bool)
+    for start in range(0, count, PROJECT_CHUNK):
+        rows = slice(start, start + PROJECT_CHUNK)
+        p = points[rows].astype(np.float64, copy=False)
+        r = np.sqrt(np.einsum("ij,ij->i", p, p))
+        k = r > 0.0
+        azimuth = np.arctan2(p[:, 1], p[:, 0])
+        elevation = np.arcsin(np.clip(p[:, 2] / np.where(k, r, 1.0), -1.0, 1.0))
+        pu, pv = angles_to_pixels(azimuth, elevation, height, width)
+        u[rows], v[rows] = np.where(k, pu, -1), np.where(k, pv, -1)
+        ranges[rows], kept[rows] = r, k
     return Projection(u=u, v=v, ranges=ranges, kept=kept, height=height, width=width)
 
 
@@ -106,11 +118,14 @@ class LayerMap:
     count: np.ndarray        # (H, W) int32 returns per pixel
     ref_dists: np.ndarray    # (L,) float64
     projection: Projection
-    # The points sorted by (pixel, range): the order every per-pixel operation walks.
-    order: np.ndarray        # (M,) int64 indices of kept points, sorted
-    sorted_pixel: np.ndarray  # (M,) int64 flat pixel of each sorted point (the sort's own key)
-    first_layer: np.ndarray  # (M,) int64 first layer that samples the sorted point (Eq. 2)
-    layer_count: np.ndarray  # (M,) int64 how many layers sample it (0: none, the point is hidden)
+    # The points sorted by (pixel, range): the order every per-pixel operation walks. Compact
+    # integers (int32 where a scan has under 2**31 points, int16 layers): at 10M points int64 would
+    # be 320 MB, these 100 MB. Arithmetic that could pass their range (layer * H * W) widens first,
+    # as model.unprojection.sorted_point_layers does.
+    order: np.ndarray        # (M,) int32 (int64 past 2**31 points) indices of kept points, sorted
+    sorted_pixel: np.ndarray  # (M,) int32 flat pixel of each sorted point (the sort's own key)
+    first_layer: np.ndarray  # (M,) int16 first layer that samples the sorted point (Eq. 2)
+    layer_count: np.ndarray  # (M,) int16 how many layers sample it (0: none, the point is hidden)
 
     @property
     def height(self) -> int:
@@ -130,15 +145,21 @@ def _sort_by_pixel_and_range(projection: Projection) -> tuple[np.ndarray, np.nda
 
     Sorted by range first, then stably by pixel: numpy's stable sort of integers is a radix sort,
     so the second pass is linear, and the order is exact (a combined float key pixel * span + range
-    would reorder near-equal ranges by rounding).
+    would reorder near-equal ranges by rounding). Temporaries are freed as soon as they are used:
+    at 10M points each index array is 80 MB.
     """
-    kept_idx = np.flatnonzero(projection.kept)
-    rng = projection.ranges[kept_idx]
+    if projection.kept.all():   # the usual case: no copy of the ranges and pixels, no index of the kept
+        kept_idx, rng, pixel = None, projection.ranges, projection.v * projection.width + projection.u
+    else:
+        kept_idx = np.flatnonzero(projection.kept)
+        rng = projection.ranges[kept_idx]
+        pixel = projection.v[kept_idx] * projection.width + projection.u[kept_idx]
     by_range = np.argsort(rng)
-    pixel = projection.v[kept_idx] * projection.width + projection.u[kept_idx]
     by_pixel = stable_argsort_pixels(pixel[by_range])
     order_in_kept = by_range[by_pixel]
-    return kept_idx[order_in_kept], pixel[order_in_kept], rng[order_in_kept]
+    del by_range, by_pixel
+    order = order_in_kept if kept_idx is None else kept_idx[order_in_kept]
+    return order, pixel[order_in_kept], rng[order_in_kept]
 
 
 def stable_argsort_pixels(pixel: np.ndarray) -> np.ndarray:
@@ -194,23 +215,36 @@ def layerwise_nearest_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, widt
     ref_dists = np.asarray(ref_dists, dtype=np.float64)
     if ref_dists.ndim != 1 or ref_dists.size == 0 or np.any(np.diff(ref_dists) <= 0):
         raise ScanInputError("ref_dists must be a non-empty, strictly increasing 1-D array of ranges")
+    if ref_dists.size > MAX_LAYERS:
+        raise ScanInputError(f"at most {MAX_LAYERS} layers, got {ref_dists.size}")
     projection = project(points, height, width)
     order, spix, srng = _sort_by_pixel_and_range(projection)
-    same_prev, same_next = _segments(spix)
-
-    lower = np.full(srng.size, -np.inf)
-    lower[same_prev] = 0.5 * (srng[1:][same_prev[1:]] + srng[:-1][same_prev[1:]])
-    upper = np.full(srng.size, np.inf)
-    upper[same_next] = lower[1:][same_next[:-1]]
-    first_layer = np.searchsorted(ref_dists, lower, side="right")
-    layer_end = np.searchsorted(ref_dists, upper, side="right")
-    layer_count = layer_end - first_layer
+    first_layer, layer_count = _owned_layers(spix, srng, ref_dists)
 
     cells_point = np.repeat(np.arange(srng.size), layer_count)
     run_start = np.cumsum(layer_count) - layer_count
     cells_layer = first_layer[cells_point] + (np.arange(cells_point.size) - run_start[cells_point])
     flat_cell = cells_layer * (height * width) + spix[cells_point]
     return _assemble(projection, ref_dists, order, spix, srng, flat_cell, cells_point, first_layer, layer_count)
+
+
+def _owned_layers(spix: np.ndarray, srng: np.ndarray, ref_dists: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first layer, number of layers) each sorted point owns (Eq. 2, see layerwise_nearest_map),
+    as int16. A return's run of layers ends where the next return of its pixel begins (its first
+    layer), or at the last layer for a pixel's farthest return: no second boundary array is needed."""
+    same_prev, same_next = _segments(spix)
+    # lower[j]: the midpoint between return j and the one in front of it in its pixel (-inf: none).
+    lower = np.empty(srng.size)
+    if srng.size:
+        lower[0] = -np.inf
+        np.add(srng[1:], srng[:-1], out=lower[1:])
+        lower[1:] *= 0.5
+        lower[~same_prev] = -np.inf
+    first_layer = np.searchsorted(ref_dists, lower, side="right").astype(np.int16)
+    del lower
+    layer_end = np.full(srng.size, ref_dists.size, dtype=np.int16)
+    layer_end[:-1][same_next[:-1]] = first_layer[1:][same_next[:-1]]
+    return first_layer, layer_end - first_layer
 
 
 def _assemble(projection, ref_dists, order, spix, srng, flat_cell, cell_point, first_layer, layer_count) -> LayerMap:
@@ -225,8 +259,15 @@ def _assemble(projection, ref_dists, order, spix, srng, flat_cell, cell_point, f
     t_min, t_max, count = _pixel_statistics(spix, srng, height, width)
     return LayerMap(ranges=ranges.reshape(shape), index=index.reshape(shape),
                     valid=index.reshape(shape) >= 0, t_min=t_min, t_max=t_max, count=count,
-                    ref_dists=ref_dists, projection=projection, order=order, sorted_pixel=spix,
-                    first_layer=first_layer, layer_count=layer_count)
+                    ref_dists=ref_dists, projection=projection, order=compact_indices(order, projection.kept.size),
+                    sorted_pixel=compact_indices(spix, height * width),
+                    first_layer=first_layer.astype(np.int16, copy=False),
+                    layer_count=layer_count.astype(np.int16, copy=False))
+
+
+def compact_indices(values: np.ndarray, bound: int) -> np.ndarray:
+    """`values` (all below `bound`) as int32 where `bound` allows it, else as int64."""
+    return values.astype(np.int32 if bound < 2**31 else np.int64, copy=False)
 
 
 def interval_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, width: int = DEFAULT_WIDTH,
@@ -235,6 +276,8 @@ def interval_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, width: int = 
     bin [d_i - h, d_i + h) (h half the layer spacing: 2.5 m by default), the one nearest d_i. A pixel
     whose returns all fall in one bin has a single valid layer, unlike Eq. 2."""
     ref_dists = np.asarray(ref_dists, dtype=np.float64)
+    if ref_dists.size > MAX_LAYERS:
+        raise ScanInputError(f"at most {MAX_LAYERS} layers, got {ref_dists.size}")
     projection = project(points, height, width)
     order, spix, srng = _sort_by_pixel_and_range(projection)
     edges = np.concatenate([[ref_dists[0] - 0.5 * (ref_dists[1] - ref_dists[0])

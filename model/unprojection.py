@@ -44,12 +44,14 @@ class SortedPointLayers:
 
 def sorted_point_layers(layer_map: LayerMap, positions: slice | np.ndarray = slice(None)) -> SortedPointLayers:
     """The fields for the sorted points at `positions` (a slice or an index array; default all). A
-    chunk at a time keeps a 10M-point scan from holding eight more int64 arrays of 10M values."""
+    chunk at a time keeps a 10M-point scan from holding eight more int64 arrays of 10M values.
+    The fields are int64 whatever the map's compact storage: features compute layer * H * W + pixel."""
     order = layer_map.order[positions]
     num_layers = layer_map.num_layers
-    pixel = layer_map.sorted_pixel[positions]
+    pixel = layer_map.sorted_pixel[positions].astype(np.int64)
     rng = layer_map.projection.ranges[order]
-    first, count = layer_map.first_layer[positions], layer_map.layer_count[positions]
+    first = layer_map.first_layer[positions].astype(np.int64)
+    count = layer_map.layer_count[positions].astype(np.int64)
     below = first - 1
     above = first + count
     flat = layer_map.ranges.reshape(num_layers, -1)

@@ -20,7 +20,10 @@ def read_npy(path: Path) -> Scan:
         raise ScanInputError(f"{path.name}: expected numbers, got dtype {array.dtype}")
     array = np.asarray(array)
     labels, note = label_column(array[:, 3]) if array.shape[1] == 4 else (None, None)
-    return Scan(points=array[:, :3].astype(np.float64), format="npy", source=array, labels=labels,
+    # float32 and float64 coordinates are read where they lie (a view of the file, no copy: a float64
+    # copy of a 10M-point float32 scan is 240 MB); the method computes in float64 from either.
+    xyz = array[:, :3] if array.dtype in (np.float32, np.float64) else array[:, :3].astype(np.float64)
+    return Scan(points=xyz, format="npy", source=array, labels=labels,
                 info={"labels_note": note} if note else {},
                 sidecar_intensity=read_intensity_sidecar(path, array.shape[0]))
 

@@ -20,7 +20,9 @@ class Station:
 
 @dataclass
 class Scan:
-    points: np.ndarray               # (N, 3) float64 x, y, z in the file's frame
+    # (N, 3) x, y, z in the file's frame: float64, or float32 where the file holds float32 (NPY),
+    # read-only where it is a view of the file.
+    points: np.ndarray
     format: str                      # the format it was read from ("npy", "text", "ply", ...)
     source: Any = None               # what the writer needs to reproduce the file (format-specific)
     labels: np.ndarray | None = None  # (N,) uint8 ground truth, where the file carries one
@@ -29,15 +31,23 @@ class Scan:
     # Per-point intensity from a file beside the scan (NAME.intensity.npy beside NAME.npy, as
     # `vpr synth` writes them); formats with an intensity field keep it in `source`.
     sidecar_intensity: np.ndarray | None = None
+    _whole: Station | None = field(default=None, repr=False, compare=False)   # station_list()'s, once made
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
     def station_list(self) -> list[Station]:
-        """The scan positions; a file without any is one station at the file's origin."""
+        """The scan positions; a file without any is one station at the file's origin, made once:
+        its index is 80 MB at 10M points, and `vpr clean` asks for the stations at every level."""
         if self.stations:
             return self.stations
-        return [Station(index=np.arange(len(self), dtype=np.int64))]
+        if self._whole is None or len(self._whole.index) != len(self):
+            self._whole = Station(index=np.arange(len(self), dtype=np.int64))
+        return [self._whole]
+
+    def is_one_implicit_station(self) -> bool:
+        """Whether the scan is the one station station_list() makes: every point, in file order."""
+        return not self.stations
 
 
 def label_column(values: np.ndarray) -> tuple[np.ndarray | None, str | None]:
