@@ -1,5 +1,7 @@
 """The map's compact bookkeeping (int32 / int16 per point, projection in chunks, float32 scans kept
 as float32) gives exactly what the wide arrays gave: docs/PERFORMANCE.md, "Memory at 10M points"."""
+import io
+
 import numpy as np
 import pytest
 
@@ -100,3 +102,47 @@ def test_a_float32_scan_keeps_the_same_points_outside_the_elevation_band():
 def test_too_many_layers_is_a_clear_error():
     with pytest.raises(ValueError, match="at most 32767 layers"):
         layerwise_nearest_map(many_returns_per_pixel(points=10), 4, 8, np.arange(1.0, 40000.0))
+
+
+@pytest.mark.parametrize("name", ["pdal_simple_binary.ply", "pdal_simple_text.ply", "pdal_utm17_space.pcd"])
+def test_files_of_float32_coordinates_are_read_as_float32(name):
+    from plyfile import PlyData
+
+    from model.scan_io import read_scan
+    from tests.conftest import real_fixtures_dir
+
+    scan = read_scan(real_fixtures_dir() / name)
+    assert scan.points.dtype == np.float32
+    if name.endswith(".ply"):
+        raw = (real_fixtures_dir() / name).read_bytes()   # PDAL's "ply " first line, as test_scan_io reads it
+        vertex = PlyData.read(io.BytesIO(b"ply\n" + raw.split(b"\n", 1)[1]))["vertex"].data
+        assert np.array_equal(scan.points, np.column_stack([vertex["x"], vertex["y"], vertex["z"]]))
+
+
+def test_npy_coordinates_are_read_where_they_lie(tmp_path):
+    from model.scan_io import read_scan
+
+    values = many_returns_per_pixel(points=50)
+    for dtype, expected in ((np.float32, np.float32), (np.float64, np.float64), (np.int32, np.float64)):
+        np.save(tmp_path / "scan.npy", np.column_stack([values, np.zeros(len(values))]).astype(dtype))
+        scan = read_scan(tmp_path / "scan.npy")
+        assert scan.points.dtype == expected
+        assert np.array_equal(scan.points, values.astype(dtype))
+        if dtype != np.int32:
+            assert not scan.points.flags.writeable   # a view of the file, which nothing may change
+
+
+def test_vpr_clean_labels_a_float32_npy_as_its_float64_copy(tmp_path):
+    from tests.test_cli_clean import run_vpr
+
+    scan = generate_scan("street", 11, ScannerParams(step_deg=0.5), randomize_scanner=False)
+    for dtype in ("float32", "float64"):
+        folder = tmp_path / dtype
+        folder.mkdir()
+        np.save(folder / "scan.npy", scan.points.astype(np.float32).astype(dtype))
+        np.save(folder / "scan.intensity.npy", scan.intensity)
+        result = run_vpr("clean", folder / "scan.npy", "-o", folder / "out.npy", "--labels-out", folder / "labels.npy")
+        assert result.returncode == 0, result.stderr
+    single, double = np.load(tmp_path / "float32" / "labels.npy"), np.load(tmp_path / "float64" / "labels.npy")
+    assert single.sum() > 100
+    assert np.array_equal(single, double)

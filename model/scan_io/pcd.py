@@ -21,7 +21,7 @@ from model.errors import ScanInputError
 from model.scan_io import lzf
 from model.scan_io.numeric import check_record_count, parse_rows
 from model.scan_io.pose import quaternion_matrix
-from model.scan_io.scan import Scan, Station
+from model.scan_io.scan import Scan, Station, coordinates
 from model.scan_io.table import Table, number_columns, with_virtual_field
 
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4",
@@ -143,7 +143,7 @@ def read_pcd(path: Path) -> Scan:
         raise ScanInputError(f"{path.name}: the ascii PCD data holds bytes that are not text") from None
     if count == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    xyz = np.column_stack([records[n].astype(np.float64) for n in _xyz_names(dtype, path.name)])
+    xyz = coordinates(*(records[n] for n in _xyz_names(dtype, path.name)))
     if np.isinf(xyz).any():
         raise ScanInputError(f"{path.name}: some points have infinite coordinates")
     valid = np.flatnonzero(~np.isnan(xyz).any(axis=1))
@@ -152,7 +152,7 @@ def read_pcd(path: Path) -> Scan:
     for label_name in ("label", "virtual"):
         if label_name in dtype.names:
             labels = (np.asarray(records[label_name]) > 0).astype(np.uint8)
-    return Scan(points=np.nan_to_num(xyz, nan=0.0), format="pcd", labels=labels, stations=[station],
+    return Scan(points=np.nan_to_num(xyz, nan=0.0, copy=False), format="pcd", labels=labels, stations=[station],
                 source={"header": lines, "values": values, "kind": kind, "records": records,
                         "rows": rows, "height": height})
 

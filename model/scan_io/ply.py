@@ -13,7 +13,7 @@ from plyfile import PlyData, PlyElement, PlyParseError
 
 from model.errors import ScanInputError
 from model.scan_io.numeric import check_record_count
-from model.scan_io.scan import Scan
+from model.scan_io.scan import Scan, coordinates
 from model.scan_io.table import with_virtual_field
 
 
@@ -42,7 +42,7 @@ def read_ply(path: Path) -> Scan:
         raise ScanInputError(f"{path.name}: the PLY vertices have no x, y, z properties (found {list(names)})")
     if vertex.size == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    xyz = np.stack([vertex["x"], vertex["y"], vertex["z"]], axis=1).astype(np.float64)
+    xyz = coordinates(vertex["x"], vertex["y"], vertex["z"])
     labels = None
     for name in ("label", "virtual", "class"):
         if name in names:

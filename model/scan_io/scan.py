@@ -50,6 +50,15 @@ class Scan:
         return not self.stations
 
 
+def coordinates(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A file's x, y, z as Scan.points: float32 where all three are float32 (half the memory of a
+    float64 copy; the method computes in float64 from either, to the same scores), else float64."""
+    dtype = np.float32 if x.dtype == y.dtype == z.dtype == np.float32 else np.float64
+    out = np.empty((len(x), 3), dtype)
+    out[:, 0], out[:, 1], out[:, 2] = x, y, z
+    return out
+
+
 def label_column(values: np.ndarray) -> tuple[np.ndarray | None, str | None]:
     """A 3DRN 4th column as labels (uint8, 1 = virtual) where every value is 0 or 1, else None and
     why not: a column of other values (intensity, class ids) is never guessed into labels."""
