@@ -124,7 +124,7 @@ def station_points(scan, station, origin=None) -> tuple[np.ndarray, list[str]]:
     """A station's points in its sensor frame, `(p - t) @ R`; without a known pose, relative to
     `origin` (the user's), else (0, 0, 0) with a warning where the points are far from it."""
     warnings: list[str] = []
-    points = scan.points if len(station.index) == len(scan) else scan.points[station.index]
+    points = scan.points if scan.covers_all(station) else scan.points[station.index]
     if station.pose_known:
         if np.allclose(station.rotation, np.eye(3)) and not np.any(station.translation):
             return points, warnings
@@ -166,9 +166,8 @@ def clean_station(scan, station_index: int, bundle: ModelBundle, origin=None, th
         result = CleanResult(np.zeros(0, np.float32), np.zeros(0, np.uint8), threshold, 0)
     else:
         local, warnings = station_points(scan, station, origin)
-        # The whole scan in file order needs no copy of its intensity.
-        whole = scan.is_one_implicit_station()
-        station_intensity = intensity if intensity is None or whole else intensity[station.index]
+        # A station of the whole scan needs no copy of its intensity (as station_points, its points).
+        station_intensity = intensity if intensity is None or scan.covers_all(station) else intensity[station.index]
         result = clean_points(local, bundle, threshold=threshold, progress=progress, intensity=station_intensity,
                               region_gate=region_gate)
         result.warnings = warnings + result.warnings

@@ -8,6 +8,7 @@ import torch
 
 from model.checkpoint import ModelBundle
 from model.prepare import PreparedMap, batch_csr
+from model.projection import compact_indices
 from model.refinement import MapTables, MirrorGeometry, point_features
 from model.vote import IntensityTables, vote_scores
 from model.unprojection import (
@@ -161,7 +162,8 @@ def gated_points(layer_map, tables: MapTables, image_shape: tuple[int, int]) -> 
     the sorted positions of those at REFINE_GATE or above, which the refinement head judges)."""
     nearby = neighbourhood_max(tables.pixel_max.reshape(image_shape)).reshape(-1)
     sorted_scores = nearby[layer_map.sorted_pixel]
-    return sorted_scores, np.flatnonzero(sorted_scores >= REFINE_GATE)
+    # int32 positions where the scan allows (as the map's own order): 40 MB less at 10M points.
+    return sorted_scores, compact_indices(np.flatnonzero(sorted_scores >= REFINE_GATE), sorted_scores.size)
 
 
 def refined_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndarray,

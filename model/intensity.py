@@ -25,8 +25,13 @@ def usable(intensity: np.ndarray | None) -> bool:
     (a format's empty field is written as zeros)."""
     if intensity is None or intensity.size == 0:
         return False
-    finite = np.asarray(intensity, dtype=np.float64)[np.isfinite(intensity)]
-    return finite.size > 0 and float(finite.min()) < float(finite.max())
+    values = np.asarray(intensity)
+    if not np.issubdtype(values.dtype, np.floating):   # integers: no non-finite values, and no copy
+        return bool(values.min() < values.max())
+    finite = np.isfinite(values)
+    if not finite.any():
+        return False
+    return float(np.min(values, where=finite, initial=np.inf)) < float(np.max(values, where=finite, initial=-np.inf))
 
 
 def range_bands(points: np.ndarray) -> np.ndarray:
@@ -49,7 +54,9 @@ def range_rank(points: np.ndarray, intensity: np.ndarray) -> np.ndarray:
     band = range_bands(points)
     # Sorted by (band, value): by value, then stably by band (a 16-bit band sorts by radix);
     # three times faster than np.lexsort. Ties' order does not matter: they share a mean rank.
+    # The order as int32 where the scan allows: at 10M points each index array of int64 is 80 MB.
     order = np.argsort(values)
+    order = order.astype(np.int32) if order.size < 2**31 else order
     order = order[np.argsort(band[order], kind="stable")]
     n = order.size
     if n == 0:
@@ -66,7 +73,7 @@ def range_rank(points: np.ndarray, intensity: np.ndarray) -> np.ndarray:
     group_size = np.diff(np.append(group_start, n))
     band_start = np.flatnonzero(new_band)
     band_size = np.diff(np.append(band_start, n))
-    band_of_group = (np.cumsum(new_band) - 1)[group_start]
+    band_of_group = np.searchsorted(band_start, group_start, side="right") - 1   # per group, not per point
     # Per group (fewer than points): its mean rank within its band, then spread to its points.
     span = (band_size - 1)[band_of_group]
     group_rank = np.where(span > 0, (group_start - band_start[band_of_group] + (group_size - 1) / 2.0)

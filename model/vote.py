@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from model.projection import compact_indices
 from model.refinement import MIRROR_MIN_DEPTH, MirrorGeometry, _image_values, reflect_points
 from model.unprojection import sorted_point_layers
 
@@ -62,11 +63,17 @@ def base_cells(points: np.ndarray) -> np.ndarray:
 def grid_buckets(cells: np.ndarray, level: int, shift: float, bits: int) -> np.ndarray:
     """(N,) bucket of each base cell's voxel on the grid of BASE_VOXEL_M * 2**level metres, shifted
     by `shift` voxels. int32 products wrap around, which a hash does not mind."""
-    grid = cells + np.int32(int(shift * (1 << level))) if shift else cells.copy()
-    grid >>= level                          # an arithmetic shift: floor division, negatives too
-    with np.errstate(over="ignore"):
-        mixed = (grid[:, 0] * _HASH[0]) ^ (grid[:, 1] * _HASH[1]) ^ (grid[:, 2] * _HASH[2])
-    return mixed & np.int32((1 << bits) - 1)
+    offset = np.int32(int(shift * (1 << level)))
+    mixed = None
+    # A column at a time: no copy of the whole (N, 3) cells (24 MB a 2M-point chunk, per thread).
+    for axis in range(3):
+        column = cells[:, axis] + offset
+        column >>= level                    # an arithmetic shift: floor division, negatives too
+        with np.errstate(over="ignore"):
+            column *= _HASH[axis]
+        mixed = column if mixed is None else np.bitwise_xor(mixed, column, out=mixed)
+    mixed &= np.int32((1 << bits) - 1)
+    return mixed
 
 
 class VoxelTables:
@@ -140,9 +147,11 @@ class ImageRanks:
         layer_map = prepared.layer_map
         self.prepared, self.rank = prepared, np.asarray(rank, dtype=np.float32)
         self.geometry = MirrorGeometry.of(prepared, 2)
-        # Ranks by input point, so a map cell's sampled point (layer_map.index) has one.
-        self.input_rank = np.zeros(layer_map.projection.kept.size, np.float32)
-        self.input_rank[layer_map.order] = self.rank
+        # The rank of the point each map cell sampled (layer_map.index, by input point): a table
+        # of the map's cells, not of the scan's points (4 MB at 128 x 256 x 32, not 40 at 10M).
+        input_rank = np.zeros(layer_map.projection.kept.size, np.float32)
+        input_rank[layer_map.order] = self.rank
+        self.cell_rank = input_rank[layer_map.index.reshape(-1)]
 
     def columns(self, rows: np.ndarray) -> np.ndarray:
         """(len(rows), 4): a return lies near the image, its rank, the row's rank minus it, and the
@@ -159,7 +168,7 @@ class ImageRanks:
             values = _image_values(layer_map, self.geometry, image, nearest_cell=True)
             cell = values[-1]
             found = cell >= 0
-            image_rank = np.where(found, self.input_rank[layer_map.index.reshape(-1)[np.maximum(cell, 0)]], 0.0)
+            image_rank = np.where(found, self.cell_rank[np.maximum(cell, 0)], 0.0)
             out[behind, 0] = found
             out[behind, 1] = image_rank
             out[behind, 2] = np.where(found, self.rank[rows[behind]] - image_rank, 0.0)
@@ -218,8 +227,8 @@ def vote_features(tables: VoxelTables, rows: np.ndarray, scores: np.ndarray,
 
 
 def gated(scores: np.ndarray) -> np.ndarray:
-    """Rows the vote judges (the others keep their scores)."""
-    return np.flatnonzero(np.asarray(scores) >= VOTE_GATE)
+    """Rows the vote judges (the others keep their scores); int32 where the scan allows."""
+    return compact_indices(np.flatnonzero(np.asarray(scores) >= VOTE_GATE), len(scores))
 
 
 class VoteHead(nn.Module):

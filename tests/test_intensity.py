@@ -56,6 +56,9 @@ def test_non_finite_values_rank_lowest():
 def test_an_intensity_of_one_value_or_none_says_nothing():
     assert not usable(None) and not usable(np.zeros(10)) and not usable(np.full(3, np.nan))
     assert usable(np.array([0.0, 1.0]))
+    # Integer scales (read without a float copy) and floats with non-finite values among them.
+    assert usable(np.array([3, 7], np.uint16)) and not usable(np.full(5, 9, np.int16))
+    assert usable(np.array([np.nan, 1.0, np.inf, 2.0])) and not usable(np.array([np.inf, 1.0, -np.inf, 1.0]))
     with pytest.raises(ValueError, match="shape"):
         range_rank(points_at(np.ones(3)), np.ones(4))
 

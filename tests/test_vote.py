@@ -10,7 +10,7 @@ from model.evaluation import point_metrics
 from model.network import NetworkConfig, VirtualPointNet
 from model.refinement import RefinementHead
 from model.training import balanced_draw, fit_head
-from model.vote import VOTE_FEATURES, VoteHead, gated, VoxelTables, table_bits, vote_scores
+from model.vote import GRIDS, VOTE_FEATURES, VoteHead, base_cells, gated, grid_buckets, VoxelTables, table_bits, vote_scores
 
 
 def two_clusters() -> tuple[np.ndarray, np.ndarray]:
@@ -162,3 +162,20 @@ def test_scoring_several_rules_at_once_gives_what_each_rule_gives_alone():
     for rule in ("refined", "voted", "eq5"):
         np.testing.assert_array_equal(together[rule], inference.score_points(bundle, prepared, prob, cell_feats, rule))
     np.testing.assert_array_equal(together[None], together["voted"])   # None: the bundle's own rule
+
+
+def test_grid_buckets_hash_each_voxels_integer_coordinates():
+    """The bucket of a base cell's voxel on every grid: floor((cell + shift) / 2**level) per axis,
+    hashed with wrapping int32 products, masked to the table (computed a column at a time)."""
+    rng = np.random.default_rng(4)
+    cells = base_cells(rng.uniform(-90, 90, size=(5000, 3)))
+    bits = 16
+    for level, shift in GRIDS:
+        offset = int(shift * (1 << level))
+        voxel = np.floor_divide(cells.astype(np.int64) + offset, 1 << level)
+        mixed = np.zeros(len(cells), np.int64)
+        for axis, factor in enumerate((73856093, 19349663, 83492791)):
+            product = (voxel[:, axis] * factor) & 0xFFFFFFFF      # int32 wrap-around, as bits
+            mixed ^= product
+        expected = (mixed & ((1 << bits) - 1)).astype(np.int32)
+        assert np.array_equal(grid_buckets(cells, level, shift, bits), expected), (level, shift)

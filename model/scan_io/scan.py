@@ -45,9 +45,11 @@ class Scan:
             self._whole = Station(index=np.arange(len(self), dtype=np.int64))
         return [self._whole]
 
-    def is_one_implicit_station(self) -> bool:
-        """Whether the scan is the one station station_list() makes: every point, in file order."""
-        return not self.stations
+    def covers_all(self, station: Station) -> bool:
+        """Whether `station` holds every point of the scan, in file order: then its points (and a
+        per-point field) are the scan's own, not a gather (a station's index is ascending and
+        unique, as every reader makes it, so holding N of N points means holding them in order)."""
+        return len(station.index) == len(self)
 
 
 def coordinates(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
