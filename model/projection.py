@@ -70,7 +70,7 @@ def angles_to_pixels(azimuth: np.ndarray, elevation: np.ndarray, height: int, wi
 
 
 # Points projected at a time: the float64 copy and the angles of a 10M-point float32 scan at once
-# were 0.5 GB of temporaries (docs/PERFORMANCE.md, "Memory"); a million rows keep them at 50 MB.
+# were 0.5 GB of temporaries (docs/PERFORMANCE.md, "Memory at 10M points"); a million rows keep them at 50 MB.
 PROJECT_CHUNK = 1 << 20
 
 
