@@ -8,7 +8,7 @@ import torch
 
 from model.checkpoint import ModelBundle
 from model.prepare import PreparedMap, batch_csr
-from model.projection import compact_indices
+from model.indices import compact_indices
 from model.refinement import MapTables, MirrorGeometry, point_features
 from model.vote import IntensityTables, vote_scores
 from model.unprojection import (

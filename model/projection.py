@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from model.errors import ScanInputError
+from model.indices import compact_indices
 
 DEFAULT_HEIGHT = 256
 DEFAULT_WIDTH = 512
@@ -263,11 +264,6 @@ def _assemble(projection, ref_dists, order, spix, srng, flat_cell, cell_point, f
                     sorted_pixel=compact_indices(spix, height * width),
                     first_layer=first_layer.astype(np.int16, copy=False),
                     layer_count=layer_count.astype(np.int16, copy=False))
-
-
-def compact_indices(values: np.ndarray, bound: int) -> np.ndarray:
-    """`values` (all below `bound`) as int32 where `bound` allows it, else as int64."""
-    return values.astype(np.int32 if bound < 2**31 else np.int64, copy=False)
 
 
 def interval_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, width: int = DEFAULT_WIDTH,

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from model.projection import compact_indices
+from model.indices import compact_indices
 from model.refinement import MIRROR_MIN_DEPTH, MirrorGeometry, _image_values, reflect_points
 from model.unprojection import sorted_point_layers
 

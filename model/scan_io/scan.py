@@ -6,16 +6,23 @@ from typing import Any
 
 import numpy as np
 
+from model.indices import compact_indices
+
 
 @dataclass
 class Station:
     """One scan position of a file: which of the file's points it recorded and where its sensor
     stood. A point p of this station is at `(p - translation) @ rotation` in the sensor's frame."""
-    index: np.ndarray                 # (M,) int64 indices into Scan.points
+    index: np.ndarray                 # (M,) indices into Scan.points, ascending: int32 below 2**31 points
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor -> file frame
     translation: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sensor origin, file frame
     name: str = ""
     pose_known: bool = False          # True where the file gave the pose (E57, PTX)
+
+    def __post_init__(self):
+        # int32 where the file allows: a 10M-point station's int64 index is 80 MB.
+        index = np.asarray(self.index)
+        self.index = compact_indices(index, int(index.max()) + 1 if index.size else 0)
 
 
 @dataclass
@@ -42,7 +49,7 @@ class Scan:
         if self.stations:
             return self.stations
         if self._whole is None or len(self._whole.index) != len(self):
-            self._whole = Station(index=np.arange(len(self), dtype=np.int64))
+            self._whole = Station(index=np.arange(len(self)))
         return [self._whole]
 
     def covers_all(self, station: Station) -> bool:
