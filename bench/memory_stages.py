@@ -84,6 +84,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="give the scan an intensity (uniform 12-bit values, seeded), so that the "
                              "intensity heads run, as on most real scans")
     args = parser.parse_args(argv)
+    if args.file and args.intensity:
+        parser.error("--intensity gives the generated street an intensity; a --file is read with its own")
 
     from bench.pipeline_bench import street_points
     from model.checkpoint import load_bundle
@@ -95,14 +97,22 @@ def main(argv: list[str] | None = None) -> None:
 
     set_cpu_threads()
     bundle = load_bundle(args.model) if args.model else load_bundle()
-    if args.file:
-        scan = None
-        points = np.zeros((0, 3))
-    else:
+    points = intensity = None
+    if not args.file:
         # float64, as model.scan_io.read_scan gives every format's points to `vpr clean` and the worker.
         points = street_points(args.millions)
         release_freed_memory()   # the generator's float64 arrays: not the cleaning's
-    intensity = np.random.default_rng(0).integers(0, 4096, len(points)).astype(np.uint16) if args.intensity else None
+        if args.intensity:
+            intensity = np.random.default_rng(0).integers(0, 4096, len(points)).astype(np.uint16)
+
+    def cleaned(sampler: StageSampler):
+        """(points cleaned, whether the intensity was read): the file as `vpr clean` reads it, or the street."""
+        if args.file:
+            sampler.enter("reading the file")
+            scan = read_scan(args.file)
+            return len(scan), clean_scan(scan, bundle, progress=sampler.enter).intensity_used
+        return len(points), clean_points(points, bundle, progress=sampler.enter, intensity=intensity).intensity_used
+
     with StageSampler() as sampler, \
             marking(sampler, clean, "sorted_rank", "intensity ranks"), \
             marking(sampler, inference, "intensity_tables", "intensity tables"), \
@@ -110,17 +120,9 @@ def main(argv: list[str] | None = None) -> None:
             marking(sampler, inference, "voted_sorted_scores", "vote"), \
             marking(sampler, ghost_regions, "gate_mapped_scores", "region gate"):
         sampler.enter("loaded")
-        if args.file:
-            sampler.enter("reading the file")
-            scan = read_scan(args.file)
-            points = scan.points
-            result = clean_scan(scan, bundle, progress=sampler.enter)
-        else:
-            result = clean_points(points, bundle, progress=sampler.enter, intensity=intensity)
+        count, intensity_used = cleaned(sampler)
         sampler.enter("labels")
-        result_used = result.intensity_used
-        del result
-    print(f"{len(points) / 1e6:.1f}M points, model {bundle.name}, intensity read: {result_used}")
+    print(f"{count / 1e6:.1f}M points, model {bundle.name}, intensity read: {intensity_used}")
     start = sampler.ends["loaded"]
     what = "read from the file" if args.file else f"the scan's {points.nbytes / 2**20:,.0f} MB"
     print(f"before cleaning (torch, the model; {what}): {start:,.0f} MB")

@@ -100,7 +100,6 @@ def head_sorted_scores(bundle: ModelBundle, prepared: PreparedMap, prob: np.ndar
                 totals[rule] += scores
             else:
                 totals[rule] = scores
-        del scores
     if bundle.more_heads:
         for total in totals.values():
             total /= np.float32(len(bundle.more_heads) + 1)

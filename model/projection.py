@@ -213,11 +213,9 @@ def layerwise_nearest_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, widt
     with one searchsorted over the L reference distances, and the map is filled with np.repeat.
     Ties go to the nearer return, as argmin over the sorted set would.
     """
-    ref_dists = np.asarray(ref_dists, dtype=np.float64)
+    ref_dists = _checked_layer_count(ref_dists)
     if ref_dists.ndim != 1 or ref_dists.size == 0 or np.any(np.diff(ref_dists) <= 0):
         raise ScanInputError("ref_dists must be a non-empty, strictly increasing 1-D array of ranges")
-    if ref_dists.size > MAX_LAYERS:
-        raise ScanInputError(f"at most {MAX_LAYERS} layers, got {ref_dists.size}")
     projection = project(points, height, width)
     order, spix, srng = _sort_by_pixel_and_range(projection)
     first_layer, layer_count = _owned_layers(spix, srng, ref_dists)
@@ -227,6 +225,14 @@ def layerwise_nearest_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, widt
     cells_layer = first_layer[cells_point] + (np.arange(cells_point.size) - run_start[cells_point])
     flat_cell = cells_layer * (height * width) + spix[cells_point]
     return _assemble(projection, ref_dists, order, spix, srng, flat_cell, cells_point, first_layer, layer_count)
+
+
+def _checked_layer_count(ref_dists) -> np.ndarray:
+    """The reference distances as float64, refused by name where LayerMap's int16 layers cannot count them."""
+    ref_dists = np.asarray(ref_dists, dtype=np.float64)
+    if ref_dists.size > MAX_LAYERS:
+        raise ScanInputError(f"at most {MAX_LAYERS} layers, got {ref_dists.size}")
+    return ref_dists
 
 
 def _owned_layers(spix: np.ndarray, srng: np.ndarray, ref_dists: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -271,9 +277,7 @@ def interval_map(points: np.ndarray, height: int = DEFAULT_HEIGHT, width: int = 
     """The naive multi-layer range map of the ablation: layer i takes, among the returns inside its
     bin [d_i - h, d_i + h) (h half the layer spacing: 2.5 m by default), the one nearest d_i. A pixel
     whose returns all fall in one bin has a single valid layer, unlike Eq. 2."""
-    ref_dists = np.asarray(ref_dists, dtype=np.float64)
-    if ref_dists.size > MAX_LAYERS:
-        raise ScanInputError(f"at most {MAX_LAYERS} layers, got {ref_dists.size}")
+    ref_dists = _checked_layer_count(ref_dists)
     projection = project(points, height, width)
     order, spix, srng = _sort_by_pixel_and_range(projection)
     edges = np.concatenate([[ref_dists[0] - 0.5 * (ref_dists[1] - ref_dists[0])
