@@ -43,6 +43,9 @@ class Settings(BaseSettings):
     # A running job's lease in Redis, renewed every third of this: a worker that dies without a
     # word (SIGKILL, power) frees its job for a redelivery within this many seconds.
     lease_seconds: int = Field(30, ge=3, le=600)
+    # A job stage running longer than this writes every thread's stack to the worker's log (and
+    # again each time as long again passes): tells a hung job from a slow one. 0 = never.
+    stall_report_seconds: int = Field(600, ge=0)
     worker_threads: int = 0             # torch threads per worker process; 0 = the cores it owns
     model_path: str = ""                # empty = the installed default model
     # A file with several scan positions (E57, PTX) runs one task per station, in parallel on

@@ -184,3 +184,14 @@ class Stack:
     def log(self, name: str) -> str:
         path = self.logs / f"{name}.log"
         return path.read_text(errors="replace")[-5000:] if path.exists() else ""
+
+    def stall_reports(self, limit: int = 20000) -> str:
+        """What the workers' stall reports (worker/stall_report.py) wrote: each worker log from its
+        first stack dump on, for a failure message that shows where a job hung."""
+        found = []
+        for path in sorted(self.logs.glob("worker*.log")):
+            text = path.read_text(errors="replace")
+            start = text.find("Timeout (")
+            if start >= 0:
+                found.append(f"--- {path.name} ---\n{text[start:start + limit]}")
+        return "\n".join(found) or "(no worker wrote a stall report)"

@@ -1,6 +1,7 @@
 """Faults the service must survive, shown with real processes (issue 6): a worker SIGKILLed mid-job,
 Redis restarted, the S3 server away for 20 s, the API restarted, a task delivered twice, a job past
-its time limit. This stack has its own Redis (so it can be restarted), two workers and short leases.
+its time limit, a stage that runs on and on (its stacks reach the log). This stack has its own Redis
+(so it can be restarted), two workers, short leases and a stall report after 1 s.
 """
 import glob
 import os
@@ -22,7 +23,8 @@ from tests.test_service_schedule import Receiver
 @pytest.fixture(scope="module")
 def faults(tmp_path_factory):
     stack = Stack(tmp_path_factory.mktemp("faults"), VPR_LEASE_SECONDS="4", VPR_RECOVER_INTERVAL_SECONDS="2",
-                  VPR_INBOX_ENABLED="false", VPR_STORAGE_RETRIES="8")
+                  VPR_INBOX_ENABLED="false", VPR_STORAGE_RETRIES="8",
+                  VPR_STALL_REPORT_SECONDS="1")
     try:
         stack.start_redis()
         stack.start_s3()
@@ -124,6 +126,36 @@ def test_a_task_delivered_twice_has_one_outcome_and_one_webhook(faults, api, roo
         assert artifact_objects(faults, job["id"]) == sorted(done["artifacts"])
     finally:
         receiver.close()
+
+
+def worker_log_sizes(stack) -> dict:
+    return {path: path.stat().st_size for path in stack.logs.glob("worker*.log")}
+
+
+def written_since(sizes: dict) -> str:
+    """What each worker's log gained since `sizes` (worker_log_sizes)."""
+    out = []
+    for path, size in sizes.items():
+        with open(path, "rb") as log:
+            log.seek(size)
+            out.append(log.read().decode(errors="replace"))
+    return "".join(out)
+
+
+def test_a_long_stage_writes_every_threads_stack_to_the_worker_log(faults, api, big_scan):
+    """A hung job and a slow one both read "running"; the stall report (after 1 s in this stack)
+    shows where each thread is. The job is not disturbed, and the timer ends with the job."""
+    before = worker_log_sizes(faults)
+    job = api.wait(api.submit(api.upload(big_scan)["id"])["id"], timeout=180)
+    assert job["state"] == "succeeded", job
+    written = written_since(before)
+    assert f"job {job['id']} attempt 1: inference (its stack goes to this log if it lasts over 1 s)" in written
+    dump = written[written.index("Timeout (0:00:01)!"):]
+    assert "most recent call first" in dump and "worker/runner.py" in dump, dump[:3000]
+    # Idle workers write nothing more: the timer stopped when the job ended.
+    settled = worker_log_sizes(faults)
+    time.sleep(3)
+    assert "Timeout (" not in written_since(settled)
 
 
 def test_a_job_past_its_time_limit_fails_and_its_process_is_replaced(tmp_path, big_scan):

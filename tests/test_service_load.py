@@ -11,7 +11,9 @@ JOBS = 200
 
 @pytest.fixture(scope="module")
 def two_workers(tmp_path_factory):
-    stack = Stack(tmp_path_factory.mktemp("load"), VPR_INBOX_ENABLED="false")
+    # A stage past 60 s is a hang here (a job takes well under a second): its stacks then reach
+    # the failure message.
+    stack = Stack(tmp_path_factory.mktemp("load"), VPR_INBOX_ENABLED="false", VPR_STALL_REPORT_SECONDS="60")
     try:
         stack.start_s3()
         stack.start_worker("worker-a")
@@ -31,7 +33,10 @@ def test_two_hundred_jobs_all_succeed_once(two_workers, tmp_path):
     scan = api.upload(path)
     submitted = [api.submit(scan["id"])["id"] for _ in range(JOBS)]
     assert len(set(submitted)) == JOBS
-    finished = [api.wait(job_id, timeout=600) for job_id in submitted]
+    try:
+        finished = [api.wait(job_id, timeout=600) for job_id in submitted]
+    except TimeoutError as error:
+        pytest.fail(f"{error}\n{two_workers.stall_reports()}")
     assert all(job["state"] == "succeeded" for job in finished), [j["error"] for j in finished if j["error"]]
     assert all(job["deliveries"] == 1 for job in finished)
     assert len({job["worker"] for job in finished}) >= 2  # both workers took jobs

@@ -20,6 +20,7 @@ from services.context import Services
 from services.records import JobError, JobRecord, now
 from services.storage import NotFound, StorageUnavailable, keys
 from worker.artifacts import ArtifactWriter
+from worker import stall_report
 from worker.model_cache import bundle_for_job
 from worker.stations import StationParts
 
@@ -88,6 +89,7 @@ class JobRunner:
         self._stage_started = now_t
         self.job.stage, self.job.progress = name, STAGE_PROGRESS.get(name, self.job.progress)
         self._save()
+        stall_report.watch(self.svc.settings.stall_report_seconds, f"job {self.job_id} attempt {self.attempt}: {name}")
 
     def pipeline_message(self, message: str) -> None:
         for prefix, stage in (("projecting", "projecting"), ("running the network", "inference"),
@@ -108,6 +110,7 @@ class JobRunner:
         try:
             return self._run_leased()
         finally:
+            stall_report.stop()
             lease.release()
 
     def _take_lease(self):

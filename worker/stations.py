@@ -20,6 +20,7 @@ from model.errors import ScanInputError
 from services.celery_config import RUN_JOB, RUN_STATION
 from services.context import Services
 from services.storage import NotFound, keys
+from worker import stall_report
 from worker.model_cache import bundle_for_job
 
 log = logging.getLogger("vpr.worker")
@@ -88,6 +89,7 @@ def run_station(svc: Services, tenant: str, job_id: str, attempt: int, station: 
     lease = svc.coordination.acquire_lease(f"{job_id}:s{station}", ttl=svc.settings.lease_seconds)
     if lease is None:
         return "busy"  # the same station runs elsewhere; it hands back when done
+    stall_report.watch(svc.settings.stall_report_seconds, f"job {job_id} attempt {attempt}: station {station}")
     try:
         if not svc.store.exists(parts.key(station)) and not svc.records.cancel_requested(job):
             with tempfile.TemporaryDirectory(prefix=f"vpr-job-{job_id}-s{station}-") as tmp:
@@ -106,6 +108,7 @@ def run_station(svc: Services, tenant: str, job_id: str, attempt: int, station: 
                 else:
                     _store_part(svc, parts.key(station), result)
     finally:
+        stall_report.stop()
         lease.release()
     celery.send_task(RUN_JOB, args=[tenant, job_id, attempt, True])
     return "stored"
