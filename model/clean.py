@@ -124,6 +124,9 @@ def station_points(scan, station, origin=None) -> tuple[np.ndarray, list[str]]:
     """A station's points in its sensor frame, `(p - t) @ R`; without a known pose, relative to
     `origin` (the user's), else (0, 0, 0) with a warning where the points are far from it."""
     warnings: list[str] = []
+    if station.pose_known and station.sensor_frame is not None:
+        frame = station.sensor_frame
+        return (frame if len(station.index) == len(frame) else frame[station.index - station.sensor_first]), warnings
     points = scan.points if scan.covers_all(station) else scan.points[station.index]
     if station.pose_known:
         if np.allclose(station.rotation, np.eye(3)) and not np.any(station.translation):

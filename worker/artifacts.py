@@ -53,10 +53,10 @@ class ArtifactWriter:
 
     def _preview(self) -> bytes:
         """The first station, in its own sensor frame (the frame the method saw)."""
+        from model.clean import station_points
+
         station = self.scan.station_list()[0]
-        points = (self.scan.points[station.index] - station.translation) @ station.rotation
-        if not station.pose_known and self.scan_record.origin:
-            points = points - np.asarray(self.scan_record.origin)
+        points, _ = station_points(self.scan, station, self.scan_record.origin or None)
         return preview_png(points, self.result.labels[station.index])
 
     def report(self, read_seconds: float, stage_seconds: dict) -> dict:

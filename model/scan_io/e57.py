@@ -60,9 +60,18 @@ def read_e57(path: Path) -> Scan:
 
     imf = _open(path)
     data: dict[str, dict[str, np.ndarray]] = {}
+    blocks: dict[str, np.ndarray] = {}
 
     def on_cv(cv_path, prototype, node):
-        data[cv_path] = e57_tree.read_cv(imf, node, prototype)
+        block = _cartesian_block(prototype, node.childCount())
+        into = None
+        if block is not None:
+            blocks[cv_path] = block
+            into = dict(zip(CARTESIAN, block.T))
+        data[cv_path] = e57_tree.read_cv(imf, node, prototype, into=into)
+        if block is not None:
+            for array in (block, *into.values()):
+                array.flags.writeable = False   # the file's fields, which the writer keeps
         return cv_path
 
     try:
@@ -84,7 +93,7 @@ def read_e57(path: Path) -> Scan:
         if cv is None or cv[0] != "cv":
             raise ScanInputError(f"{path.name}: E57 scan {number} has no points")
         fields = data[cv[3]]
-        world, station = _scan_points(scan_tree, cv[1], fields, number, offset, path.name)
+        world, station = _scan_points(scan_tree, cv[1], fields, number, offset, path.name, blocks.get(cv[3]))
         points.append(world)
         stations.append(station)
         count = len(world)
@@ -107,10 +116,26 @@ def _field(fields: dict, prototype: tuple, name: str) -> np.ndarray:
     return values * leaf[4] + leaf[5] if leaf[0] == "sint" else values
 
 
-def _scan_points(scan_tree, prototype, fields, number, offset, name):
+def _cartesian_block(prototype: tuple, count: int) -> np.ndarray | None:
+    """Where a scan's x, y, z are double-precision floats: one (count, 3) array, column-major, to
+    read them into. Its columns are the fields the writer keeps and its rows the sensor-frame
+    points the method reads, so a 10M-point scan holds its coordinates once (240 MB) instead of
+    as fields and again as points."""
+    leaves = dict(prototype[1])
+    if not all(c in leaves and leaves[c][0] == "float" and leaves[c][2] for c in CARTESIAN):
+        return None
+    return np.empty((count, 3), dtype=np.float64, order="F")
+
+
+def _scan_points(scan_tree, prototype, fields, number, offset, name, block=None):
+    """The scan's points in the file's frame, and its Station. `block`: its x, y, z as read
+    (_cartesian_block), shared with `fields` and never written to."""
     from model.scan_io import e57_tree
 
-    if all(c in fields for c in CARTESIAN):
+    if block is not None:
+        local = block
+        spherical = False
+    elif all(c in fields for c in CARTESIAN):
         local = np.column_stack([_field(fields, prototype, c) for c in CARTESIAN])
         spherical = False
     elif all(c in fields for c in SPHERICAL):
@@ -127,16 +152,25 @@ def _scan_points(scan_tree, prototype, fields, number, offset, name):
     q = [e57_tree.value(scan_tree, f"pose/rotation/{k}", d) for k, d in zip("wxyz", (1.0, 0.0, 0.0, 0.0))]
     rotation = quaternion_matrix(q)
     translation = np.array([e57_tree.value(scan_tree, f"pose/translation/{k}", 0.0) for k in "xyz"])
-    # In place where the pose allows: a 10M-point scan's coordinates are 240 MB per copy.
+    # In place where the pose allows (a 10M-point scan's coordinates are 240 MB per copy), never
+    # in the block: it is the file's fields.
     world = local if np.allclose(rotation, np.eye(3)) else local @ rotation.T
     if translation.any():
-        world += translation
+        if world is block:
+            world = world + translation
+        else:
+            world += translation
     if invalid.any():
-        world[invalid] = np.nan_to_num(world[invalid])
+        rows = np.flatnonzero(invalid)
+        if not np.isfinite(world[rows]).all():
+            world = world.copy() if world is block else world
+            world[rows] = np.nan_to_num(world[rows])
     # Spherical coordinates are the sensor's own by definition; cartesian ones only with a pose.
+    pose_known = pose is not None or spherical
     station = Station(index=offset + np.flatnonzero(~invalid), rotation=rotation, translation=translation,
-                      name=str(e57_tree.value(scan_tree, "name", f"scan {number}")),
-                      pose_known=pose is not None or spherical)
+                      name=str(e57_tree.value(scan_tree, "name", f"scan {number}")), pose_known=pose_known,
+                      sensor_frame=block if pose_known and block is not None and world is not block else None,
+                      sensor_first=offset)
     return world, station
 
 

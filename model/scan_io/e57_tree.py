@@ -97,11 +97,18 @@ def _typed(node):
     return getattr(libe57, _CASTS[node.type()])(node)
 
 
-def read_cv(imf, node, prototype: tuple) -> dict[str, np.ndarray]:
-    """Every field of a compressed vector, in its own dtype, read chunk by chunk."""
+def read_cv(imf, node, prototype: tuple, into: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Every field of a compressed vector, in its own dtype, read chunk by chunk; a field named in
+    `into` is read into that array (of the field's dtype and the vector's length)."""
     count = node.childCount()
     fields = prototype_fields(prototype)
-    out = {path: np.empty(count, dtype=_dtype(leaf)) for path, leaf in fields}
+    into = into or {}
+    out = {path: np.empty(count, dtype=_dtype(leaf)) for path, leaf in fields if path not in into}
+    for path, leaf in fields:
+        if path in into:
+            if into[path].shape != (count,) or into[path].dtype != _dtype(leaf):
+                raise ValueError(f"{path}: needs ({count},) {_dtype(leaf)}, not {into[path].shape} {into[path].dtype}")
+            out[path] = into[path]
     if count == 0 or not fields:
         return out
     size = min(count, CHUNK)

@@ -18,6 +18,12 @@ class Station:
     translation: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sensor origin, file frame
     name: str = ""
     pose_known: bool = False          # True where the file gave the pose (E57, PTX)
+    # Where the reader holds the sensor-frame coordinates anyway (an E57 scan's double x, y, z
+    # fields, which the writer keeps): (K, 3) for the file's records from `sensor_first` on, valid
+    # or not, read-only. model.clean.station_points reads the station's rows of it instead of
+    # transforming Scan.points back: no copy at 10M points, and the file's own numbers.
+    sensor_frame: np.ndarray | None = field(default=None, repr=False)
+    sensor_first: int = 0
 
     def __post_init__(self):
         # int32 where the file allows: a 10M-point station's int64 index is 80 MB.
