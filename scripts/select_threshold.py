@@ -12,6 +12,11 @@ thresholds are then only compared. The rule was fixed before any held-out scan w
 vpr-cpu-v29 to v32 (docs/RESULTS.md, "Intensity dropout for the intensity head"); a scan's limit
 is its own, not its group's pooled share, because a firm sees one scan at a time. It prints the
 table and the choice, and changes no file.
+
+The scans are scored without the model's region gate: a gate's regions depend on the threshold,
+so for a gated model (vpr-cpu-v43 on) the threshold and the gate are chosen together by
+`python -m bench.region_growth`, and this script refuses one unless told `--no-region-gate`
+(the threshold of the model with its gate off, as `vpr clean --no-region-gate` runs it).
 """
 from __future__ import annotations
 
@@ -37,11 +42,17 @@ def main() -> None:
                         help=f"per cent of one scan's points (default {DEFAULT_MAX_REMOVED_PERCENT})")
     parser.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
     parser.add_argument("--json", type=Path, help="write the table and the choice here")
+    parser.add_argument("--no-region-gate", action="store_true",
+                        help="choose for a gated model with its gate off (its scores are then ungated)")
     args = parser.parse_args()
     try:
         val_paths, free_paths = labelled_files(args.val), labelled_files(args.reflector_free)
         set_cpu_threads()
         bundle = load_bundle(args.model)
+        if bundle.pipeline.region_gate is not None and not args.no_region_gate:
+            raise SystemExit(f"{bundle.name} has a region gate, which this script does not apply: its threshold is "
+                             "chosen with the gate by `python -m bench.region_growth`; --no-region-gate chooses "
+                             "one for the model with its gate off")
         val = [model_scores_of_file(path, bundle) for path in val_paths]
         free = [model_scores_of_file(path, bundle)[1] for path in free_paths]
     except (FileNotFoundError, ScanInputError) as error:

@@ -57,3 +57,12 @@ def test_the_script_scores_labelled_scans_with_a_shipped_model_and_writes_its_ta
                               "--reflector-free", str(tmp_path / "nothing_here")],
                              capture_output=True, text=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": ""})
     assert missing.returncode != 0 and "nothing_here" in missing.stderr
+
+
+def test_the_script_refuses_a_gated_model_unless_told_to_choose_without_its_gate(tmp_path):
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "select_threshold.py"),
+                          str(ROOT / "model" / "weights" / "default.pt"), "--val", str(tmp_path),
+                          "--reflector-free", str(tmp_path)],
+                         capture_output=True, text=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": ""})
+    assert run.returncode != 0
+    assert "has a region gate" in run.stderr and "bench.region_growth" in run.stderr
