@@ -10,7 +10,9 @@ data/test, checked point for point) to get what the files do not store: each ret
 number within its pulse. A real return after the first one is light that went through glass (a
 transmitted return); a ghost is never a first return unless the reflector gave no surface
 return. The split says whether the false positives are the hard case the method exists for (a
-real room seen through a window, against its reflection) or something else.
+real room seen through a window, against its reflection) or something else. Each scan is judged
+as `vpr clean` judges it: its intensity read (`--no-intensity`: by geometry alone), with the
+model's region gate.
 """
 from __future__ import annotations
 
@@ -54,6 +56,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     add_regeneration_arguments(parser)
     parser.add_argument("--base", type=Path, help="scans of this base scene (as `vpr synth --base`) instead of --kinds")
+    parser.add_argument("--no-intensity", action="store_true", help="judge by geometry alone")
     args = parser.parse_args()
     set_cpu_threads()
     bundle = load_bundle(args.model).eval()
@@ -65,7 +68,8 @@ def main() -> None:
     for kind in args.kinds.split(","):
         for seed in args.seeds:
             scan = checked(generate_scan_from_base(base, seed) if args.base else generate_scan(kind, seed), args.check)
-            labels = clean_points(scan.points, bundle).labels.astype(bool)
+            intensity = None if args.no_intensity else scan.intensity
+            labels = clean_points(scan.points, bundle, intensity=intensity).labels.astype(bool)
             virtual = scan.labels.astype(bool)
             later = scan.echo > 0
             for cls, members in (("real", ~virtual), ("virtual", virtual)):
@@ -74,7 +78,8 @@ def main() -> None:
                     cell = table[(kind, cls, echo_name)]
                     cell[0] += int((members & echo_mask).sum())
                     cell[1] += int((members & echo_mask & wrong).sum())
-    print(f"Model {bundle.name} ({bundle.pipeline.unprojection}, threshold {bundle.pipeline.threshold}); "
+    print(f"Model {bundle.name} ({bundle.pipeline.unprojection}, threshold {bundle.pipeline.threshold}, "
+          f"{'geometry alone' if args.no_intensity else 'intensity read'}); "
           f"seeds {args.seeds[0]}-{args.seeds[-1]}. Errors are real points removed (false positives) and "
           "ghosts kept (false negatives).\n")
     print("| kind | real first returns: removed | real later returns (through glass): removed | "
