@@ -1,29 +1,28 @@
 """Numeric rows of the text formats (PTS, PTX, ascii PCD) as one float table, with the line to blame."""
 from __future__ import annotations
 
-import io
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from model.errors import ScanInputError
+from model.scan_io.text_lines import load_table, read_text_lines
 
 _SPLIT = re.compile(r"[,\s;]+")
 
 
-def parse_rows(rows: list[str], name: str, first_line: int, min_columns: int = 3) -> np.ndarray:
-    """(len(rows), k) float64. numpy's C parser takes the regular case (equal rows, one delimiter);
-    anything else is split line by line, which also finds the first bad line (1-based in messages)."""
-    if not rows:
+def parse_rows(rows: Sequence[str], name: str, first_line: int, min_columns: int = 3) -> np.ndarray:
+    """(len(rows), k) float64. numpy's C parser takes the regular case (equal rows, one delimiter),
+    a chunk of rows at a time (text_lines.load_table); anything else is split line by line, which
+    also finds the first bad line (1-based in messages)."""
+    if not len(rows):
         return np.zeros((0, min_columns))
     delimiter = "," if "," in rows[0] else None
-    try:
-        table = np.loadtxt(io.StringIO("\n".join(rows)), delimiter=delimiter, dtype=np.float64, ndmin=2)
-        if table.shape[0] == len(rows) and table.shape[1] >= min_columns:
-            return table
-    except ValueError:
-        pass
+    table = load_table(rows, delimiter, min_columns)
+    if table is not None:
+        return table
     fields = [_SPLIT.split(row.strip()) for row in rows]
     widths = {len(f) for f in fields}
     for offset, row_fields in enumerate(fields):
@@ -45,12 +44,10 @@ def split_row(row: str) -> list[str]:
     return _SPLIT.split(row.strip())
 
 
-def read_lines(path, kind: str) -> list[str]:
-    """The file's lines, or one clear error for bytes that are not text."""
-    try:
-        return path.read_text(encoding="utf-8").splitlines()
-    except UnicodeDecodeError:
-        raise ScanInputError(f"{path.name}: not a {kind} file (bytes that are not UTF-8 text)") from None
+def read_lines(path, kind: str) -> Sequence[str]:
+    """The file's lines (model/scan_io/text_lines.py: without a string per line), or one clear
+    error for bytes that are not UTF-8 text."""
+    return read_text_lines(path, kind)
 
 
 def integral_column(values: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ import numpy as np
 
 from model.errors import ScanInputError
 from model.scan_io.numeric import integral_column, parse_rows, read_lines
+from model.scan_io.text_lines import FileLines, source_lines, true_runs, write_lines
 from model.scan_io.scan import Scan
 from model.scan_io.table import Table
 
@@ -49,15 +50,18 @@ def blocks(lines: list[str], name: str) -> list[tuple[int, int]]:
 
 
 def read_pts(path: Path) -> Scan:
+    origin = FileLines.of(path, "PTS")   # the writer reads the lines again (text_lines.FileLines)
     lines = read_lines(path, "PTS")
     found = blocks(lines, path.name)
-    data_rows = np.concatenate([np.arange(line + 1, line + 1 + count) for line, count in found]) \
-        if found else np.zeros(0, dtype=np.int64)
-    if data_rows.size == 0:
+    if sum(count for _, count in found) == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    table = parse_rows([lines[i] for i in data_rows], path.name, int(data_rows[0]))
+    tables = [parse_rows(lines[line + 1:line + 1 + count], path.name, line + 1) for line, count in found if count]
+    del lines
+    width = min(t.shape[1] for t in tables)
+    table = tables[0] if len(tables) == 1 else np.concatenate([t[:, :width] for t in tables])
+    del tables
     return Scan(points=np.ascontiguousarray(table[:, :3]), format="pts",
-                source={"lines": lines, "blocks": found, "data_rows": data_rows, "table": table})
+                source={"lines": origin, "blocks": found, "table": table})
 
 
 def probe_pts(path: Path) -> dict:
@@ -72,15 +76,18 @@ def columns_pts(scan: Scan) -> dict[str, np.ndarray]:
 
 
 def write_pts(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
-    lines, found = scan.source["lines"], scan.source["blocks"]
+    lines, found = source_lines(scan.source["lines"]), scan.source["blocks"]
     with open(path, "w", encoding="utf-8") as handle:
         first = 0
         for line, count in found:
-            block_keep = keep[first:first + count]
+            block_keep = np.asarray(keep[first:first + count], dtype=bool)
             handle.write(f"{int(block_keep.sum())}\n")
-            for k in np.flatnonzero(block_keep):
-                text = lines[line + 1 + k]
-                handle.write(text + (f" {int(mark[first + k])}\n" if mark is not None else "\n"))
+            if mark is None:   # runs of kept lines copied a run at a time
+                for start, stop in true_runs(block_keep):
+                    write_lines(handle, lines, line + 1 + start, line + 1 + stop)
+            else:
+                for k in np.flatnonzero(block_keep):
+                    handle.write(f"{lines[line + 1 + k]} {int(mark[first + k])}\n")
             first += count
 
 

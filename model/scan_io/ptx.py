@@ -19,6 +19,7 @@ from model.errors import ScanInputError
 from model.scan_io.numeric import integral_column, parse_rows, read_lines, split_row
 from model.scan_io.scan import Scan, Station
 from model.scan_io.table import Table
+from model.scan_io.text_lines import FileLines, source_lines, write_lines
 
 COLUMN_NAMES = ("intensity", "red", "green", "blue")
 HEADER_LINES = 10
@@ -62,44 +63,57 @@ def scan_headers(lines: list[str], name: str) -> list[dict]:
     return found
 
 
-def _pose(matrix: np.ndarray, number: int, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation (sensor -> file, column vectors) and sensor origin. A matrix that also scales or
-    shears (PDAL's test file scales z by 2) keeps its nearest rotation for the sensor frame."""
+def _read_only(view: np.ndarray) -> np.ndarray:
+    view = view.view()
+    view.flags.writeable = False
+    return view
+
+
+def _pose(matrix: np.ndarray, number: int, warnings: list[str]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Rotation (sensor -> file, column vectors), sensor origin, and whether the matrix is a rigid
+    motion. A matrix that also scales or shears (PDAL's test file scales z by 2) keeps its nearest
+    rotation for the sensor frame."""
     linear = matrix[:3, :3].T
     u, s, vt = np.linalg.svd(linear)
     rotation = u @ vt
     if np.linalg.det(rotation) < 0:
         u[:, -1] *= -1
         rotation = u @ vt
-    if not np.allclose(s, 1.0, atol=1e-6):
+    rigid = bool(np.allclose(s, 1.0, atol=1e-6))
+    if not rigid:
         warnings.append(f"PTX scan {number}: its transform is not a rigid motion (singular values "
                         f"{np.round(s, 6).tolist()}); the sensor frame uses its nearest rotation")
-    return rotation, matrix[3, :3].copy()
+    return rotation, matrix[3, :3].copy(), rigid
 
 
 def read_ptx(path: Path) -> Scan:
+    origin = FileLines.of(path, "PTX")   # the writer reads the lines again (text_lines.FileLines)
     lines = read_lines(path, "PTX")
     headers = scan_headers(lines, path.name)
     if not headers or sum(h["count"] for h in headers) == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    points, tables, stations, warnings = [], [], [], []
+    tables = [parse_rows(lines[h["first"]:h["first"] + h["count"]], path.name, h["first"]) for h in headers]
+    del lines
+    width = min(t.shape[1] for t in tables)
+    table = tables[0] if len(tables) == 1 else np.concatenate([t[:, :width] for t in tables])
+    del tables
+    points = np.empty((len(table), 3))
+    stations, warnings = [], []
     offset = 0
     for number, header in enumerate(headers):
-        rows = lines[header["first"]:header["first"] + header["count"]]
-        table = parse_rows(rows, path.name, header["first"])
-        local = table[:, :3]
+        local = table[offset:offset + header["count"], :3]   # the scanner's own frame
         matrix = header["matrix"]
-        points.append(local @ matrix[:3, :3] + matrix[3, :3])
-        tables.append(table)
-        rotation, translation = _pose(matrix, number, warnings)
+        np.matmul(local, matrix[:3, :3], out=points[offset:offset + len(local)])
+        points[offset:offset + len(local)] += matrix[3, :3]
+        rotation, translation, rigid = _pose(matrix, number, warnings)
         valid = np.flatnonzero(np.any(local != 0.0, axis=1))
+        # The method reads the point lines' own coordinates where the matrix is a rigid motion.
         stations.append(Station(index=offset + valid, rotation=rotation, translation=translation,
-                                name=f"scan {number}", pose_known=True))
+                                name=f"scan {number}", pose_known=True,
+                                sensor_frame=_read_only(local) if rigid else None, sensor_first=offset))
         offset += header["count"]
-    width = min(t.shape[1] for t in tables)
-    scan = Scan(points=np.concatenate(points), format="ptx", stations=stations,
-                source={"lines": lines, "headers": headers,
-                        "table": np.concatenate([t[:, :width] for t in tables])})
+    scan = Scan(points=points, format="ptx", stations=stations,
+                source={"lines": origin, "headers": headers, "table": table})
     if warnings:
         scan.info["warnings"] = warnings
     return scan
@@ -125,14 +139,17 @@ def write_ptx(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None 
     if mark is not None:
         raise ScanInputError("--mark cannot be written in PTX (its columns are fixed: x y z intensity "
                              "[r g b]); use --output-format las or ply, or --labels-out")
-    lines = scan.source["lines"]
+    lines = source_lines(scan.source["lines"])
     with open(path, "w", encoding="utf-8") as handle:
         offset = 0
         for header in scan.source["headers"]:
-            for k in range(header["line"], header["first"]):
-                handle.write(lines[k] + "\n")
-            first = header["first"]
-            for k in range(header["count"]):
-                line = lines[first + k]
-                handle.write((line if keep[offset + k] else _no_return(line)) + "\n")
-            offset += header["count"]
+            write_lines(handle, lines, header["line"], header["first"])
+            first, count = header["first"], header["count"]
+            # Runs of kept lines are copied a run at a time; each removed line becomes a no-return.
+            done = 0
+            for k in np.flatnonzero(~np.asarray(keep[offset:offset + count], dtype=bool)):
+                write_lines(handle, lines, first + done, first + k)
+                handle.write(_no_return(lines[first + k]) + "\n")
+                done = k + 1
+            write_lines(handle, lines, first + done, first + count)
+            offset += count

@@ -1,0 +1,201 @@
+"""A text file's lines without a Python string per line.
+
+The text formats keep their lines for the writer, which copies the kept ones verbatim. As a list
+of strings a 10M-point PTX (300 MB of text) held about 1.1 GB, and parsing it joined the lines
+into one more string and a StringIO of four bytes a character. TextLines keeps the file's bytes
+and where each line starts and ends (int32 offsets below 2 GB): a line is decoded when it is
+asked for, and a block of lines is parsed a chunk at a time.
+
+The lines are those of `str.splitlines()` for files whose line breaks are \\n or \\r\\n; a file
+with any other break splitlines() knows (a lone \\r, \\v, \\f, \\x1c-\\x1e, U+0085, U+2028/9)
+is read as a list of strings, as before (`read_text_lines`).
+"""
+from __future__ import annotations
+
+import codecs
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from model.errors import ScanInputError
+from model.indices import compact_indices
+
+_OTHER_BREAKS = (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e", b"\xc2\x85", b"\xe2\x80\xa8", b"\xe2\x80\xa9")
+_VALIDATE_CHUNK = 16 << 20
+PARSE_CHUNK_LINES = 500_000
+
+
+class TextLines(Sequence):
+    """Lines `first` .. `first + count - 1` of a text held as bytes (`data`), with the start and
+    end offset of every line of it (ends exclude the line break)."""
+
+    def __init__(self, data: bytes, starts: np.ndarray, ends: np.ndarray, first: int = 0, count: int | None = None):
+        self._data, self._starts, self._ends = data, starts, ends
+        self._first = first
+        self._count = len(starts) - first if count is None else count
+
+    @classmethod
+    def of_bytes(cls, data: bytes) -> "TextLines":
+        buffer = np.frombuffer(data, dtype=np.uint8)
+        limit = len(data) + 1
+        # The line breaks a chunk at a time: `buffer == 10` over 300 MB of text is a 300 MB mask.
+        breaks = np.concatenate([np.zeros(0, np.int64)] + [
+            compact_indices(start + np.flatnonzero(buffer[start:start + _VALIDATE_CHUNK] == 10), limit)
+            for start in range(0, len(data), _VALIDATE_CHUNK)])
+        breaks = compact_indices(breaks, limit)
+        starts = np.concatenate([np.zeros(1, breaks.dtype), breaks + 1])
+        ends = np.concatenate([breaks, np.full(1, len(data), breaks.dtype)])
+        if len(data) and data.endswith(b"\n"):
+            starts, ends = starts[:-1], ends[:-1]   # no empty line after the last break (splitlines)
+        elif not data:
+            starts, ends = starts[:0], ends[:0]
+        if b"\r" in data:                            # \r\n: the \r is part of the break
+            carriage = ends > starts
+            carriage[carriage] = buffer[ends[carriage] - 1] == 13
+            ends -= carriage.astype(ends.dtype)
+        return cls(data, starts, ends)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, key):
+        if isinstance(key, slice):
+            start, stop, step = key.indices(self._count)
+            if step != 1:
+                return [self[k] for k in range(start, stop, step)]
+            return TextLines(self._data, self._starts, self._ends, self._first + start, max(0, stop - start))
+        k = int(key)
+        if k < 0:
+            k += self._count
+        if not 0 <= k < self._count:
+            raise IndexError(key)
+        j = self._first + k
+        return self._data[self._starts[j]:self._ends[j]].decode("utf-8")
+
+    def __iter__(self):
+        for k in range(self._count):
+            yield self[k]
+
+    def write(self, handle, start: int, stop: int, chunk_bytes: int = _VALIDATE_CHUNK) -> None:
+        """Lines start .. stop - 1 to a text file handle, each followed by \n: their bytes as they
+        are (a \r\n break as \n), at most `chunk_bytes` at a time, never decoded: a 10M-line run
+        as one string, then encoded again, was 1.2 GB at once."""
+        stop = min(stop, self._count)
+        if stop <= start:
+            return
+        handle.flush()   # what the handle holds goes first
+        out = handle.buffer
+        k = start
+        while k < stop:
+            a = self._first + k
+            # As many lines as fit in chunk_bytes (at least one).
+            limit = int(self._starts[a]) + chunk_bytes
+            last = self._first + stop - 1
+            b = min(last, max(a, int(np.searchsorted(self._ends[a:last + 1], limit, side="right")) + a - 1))
+            piece = self._data[self._starts[a]:self._ends[b]]
+            out.write(piece.replace(b"\r\n", b"\n") if b"\r" in piece else piece)
+            out.write(b"\n")
+            k = b - self._first + 1
+
+    def text(self, start: int = 0, stop: int | None = None) -> str:
+        """Lines start .. stop - 1, each followed by \\n: one decode of their bytes."""
+        stop = self._count if stop is None else min(stop, self._count)
+        if stop <= start:
+            return ""
+        a, b = self._first + start, self._first + stop - 1
+        block = self._data[self._starts[a]:self._ends[b]].decode("utf-8")
+        return (block.replace("\r\n", "\n") if "\r" in block else block) + "\n"
+
+
+@dataclass(frozen=True)
+class FileLines:
+    """Where a scan's text came from, so that its writer reads the lines again instead of every
+    text scan holding its file in memory until it is written (a 10M-point PTX: 300 MB of text and
+    80 MB of line offsets). The file must not change in between: its size and time are checked."""
+    path: Path
+    kind: str
+    size: int
+    mtime_ns: int
+
+    @classmethod
+    def of(cls, path: Path, kind: str) -> "FileLines":
+        """Taken before the file is read, so a change while it is read is caught too."""
+        stat = path.stat()
+        return cls(Path(path).resolve(), kind, stat.st_size, stat.st_mtime_ns)
+
+    def lines(self) -> Sequence[str]:
+        try:
+            stat = self.path.stat()
+        except FileNotFoundError:
+            raise ScanInputError(f"{self.path.name}: the {self.kind} file is gone since it was read, "
+                                 "and its writer copies its lines") from None
+        if (stat.st_size, stat.st_mtime_ns) != (self.size, self.mtime_ns):
+            raise ScanInputError(f"{self.path.name}: the {self.kind} file changed since it was read; "
+                                 "read it again before writing")
+        return read_text_lines(self.path, self.kind)
+
+
+def source_lines(lines) -> Sequence[str]:
+    """A text scan's lines as its source keeps them: read again (FileLines) or held."""
+    return lines.lines() if isinstance(lines, FileLines) else lines
+
+
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in a boolean mask."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def write_lines(handle, lines: Sequence[str], start: int, stop: int) -> None:
+    """Lines start .. stop - 1 of `lines` to a text file handle, each followed by \n: for a writer
+    that copies runs of lines verbatim."""
+    if isinstance(lines, TextLines):
+        lines.write(handle, start, stop)
+        return
+    for k in range(start, stop, PARSE_CHUNK_LINES):
+        handle.write("".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)]))
+
+
+def read_text_lines(path: Path, kind: str) -> Sequence[str]:
+    """The file's lines (TextLines, or a list of strings for unusual line breaks), or one clear
+    error for bytes that are not UTF-8 text."""
+    data = path.read_bytes()
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    try:
+        for start in range(0, len(data), _VALIDATE_CHUNK):   # validated a chunk at a time: no 2nd copy
+            decoder.decode(data[start:start + _VALIDATE_CHUNK])
+        decoder.decode(b"", final=True)
+    except UnicodeDecodeError:
+        raise ScanInputError(f"{path.name}: not a {kind} file (bytes that are not UTF-8 text)") from None
+    if any(mark in data for mark in _OTHER_BREAKS) or _lone_carriage_return(data):
+        return data.decode("utf-8").splitlines()
+    return TextLines.of_bytes(data)
+
+
+def _lone_carriage_return(data: bytes) -> bool:
+    return data.count(b"\r") != data.count(b"\r\n")
+
+
+def load_table(lines: Sequence[str], delimiter: str | None, min_columns: int) -> np.ndarray | None:
+    """numpy's C parser over the lines, PARSE_CHUNK_LINES at a time into one table; None where the
+    rows are not all alike (another width, something not a number): the caller splits them itself."""
+    if not isinstance(lines, TextLines):
+        lines = TextLines.of_bytes("\n".join(lines).encode("utf-8"))
+    table = None
+    for start in range(0, len(lines), PARSE_CHUNK_LINES):
+        stop = min(start + PARSE_CHUNK_LINES, len(lines))
+        try:
+            chunk = np.loadtxt(io.StringIO(lines.text(start, stop)), delimiter=delimiter, dtype=np.float64, ndmin=2)
+        except ValueError:
+            return None
+        if chunk.shape[0] != stop - start or chunk.shape[1] < min_columns:
+            return None   # blank or comment lines, which loadtxt skips, or too few columns
+        if table is None:
+            table = np.empty((len(lines), chunk.shape[1]))
+        elif chunk.shape[1] != table.shape[1]:
+            return None
+        table[start:stop] = chunk
+    return table

@@ -1,0 +1,107 @@
+"""model/scan_io/text_lines.py: a text file's lines without a string per line (the lines
+str.splitlines() gives), parsed a chunk at a time, written back a run at a time, and read again
+for the writer only if the file has not changed; the PTX reader's sensor frame is the point lines'
+own coordinates where the transform is rigid."""
+import io
+
+import numpy as np
+import pytest
+
+import model.scan_io.text_lines as text_lines
+from model.clean import station_points
+from model.errors import ScanInputError
+from model.scan_io import read_scan, write_scan
+from model.scan_io.text_lines import TextLines, load_table, read_text_lines, true_runs, write_lines
+from tests.test_formats_real import REAL
+
+TEXTS = ["", "a", "a\n", "a\nb", "a\r\nb\r\n", "\n\n", "x\n\ny\n", "é 1\nü 2", "  1 2 3  \n4 5 6"]
+
+
+@pytest.mark.parametrize("text", TEXTS)
+def test_the_lines_are_those_of_splitlines(text):
+    lines = TextLines.of_bytes(text.encode("utf-8"))
+    expected = text.splitlines()
+    assert list(lines) == expected and len(lines) == len(expected)
+    if expected:
+        assert lines[-1] == expected[-1] and list(lines[1:]) == expected[1:] and list(lines[1:][1:]) == expected[2:]
+        assert lines[::2] == expected[::2]
+        assert lines.text() == "".join(line + "\n" for line in expected)
+
+
+def test_unusual_line_breaks_and_bad_bytes(tmp_path):
+    for name, text in (("cr", "1 2 3\r4 5 6\r"), ("ff", "1 2 3\x0c4 5 6"), ("ls", "1 2 3\u20284 5 6")):
+        (tmp_path / name).write_text(text, encoding="utf-8", newline="")
+        lines = read_text_lines(tmp_path / name, "PTS")
+        assert isinstance(lines, list) and lines == text.splitlines()
+    (tmp_path / "bad").write_bytes(b"1 2 3\n\xff\xfe\n")
+    with pytest.raises(ScanInputError, match="not a PTS file"):
+        read_text_lines(tmp_path / "bad", "PTS")
+
+
+def test_a_table_is_parsed_a_chunk_at_a_time(monkeypatch):
+    monkeypatch.setattr(text_lines, "PARSE_CHUNK_LINES", 3)
+    rows = [f"{k} {k + 0.5} {-k} {k % 7}" for k in range(10)]
+    lines = TextLines.of_bytes("\n".join(rows).encode())
+    assert np.array_equal(load_table(lines, None, 3), np.loadtxt(io.StringIO("\n".join(rows))))
+    assert np.array_equal(load_table(rows, None, 3), np.loadtxt(io.StringIO("\n".join(rows))))
+    wider = TextLines.of_bytes("\n".join(rows[:6] + ["1 2 3 4 5"] + rows[7:]).encode())
+    assert load_table(wider, None, 3) is None        # another width in a later chunk
+    commented = TextLines.of_bytes("\n".join(rows[:4] + ["# note"] + rows[5:]).encode())
+    assert load_table(commented, None, 3) is None    # loadtxt would skip it: the rows would not line up
+
+
+@pytest.mark.parametrize("chunk_bytes", [1, 10, 1 << 20])
+def test_runs_of_lines_are_written_as_they_are(tmp_path, chunk_bytes):
+    text = "h1\nh2\r\n1 2 3\r\n4 5 6\n\n7 8 9"
+    lines = TextLines.of_bytes(text.encode())
+    expected = text.splitlines()
+    with open(tmp_path / "out", "w", encoding="utf-8") as handle:
+        handle.write("first\n")
+        lines.write(handle, 1, 6, chunk_bytes=chunk_bytes)
+        handle.write("last\n")
+    assert (tmp_path / "out").read_text() == "first\n" + "".join(s + "\n" for s in expected[1:6]) + "last\n"
+    with open(tmp_path / "list", "w", encoding="utf-8") as handle:
+        write_lines(handle, expected, 1, 6)
+    assert (tmp_path / "list").read_text() == "".join(s + "\n" for s in expected[1:6])
+
+
+def test_true_runs():
+    assert true_runs(np.array([1, 1, 0, 1, 0, 0, 1], bool)) == [(0, 2), (3, 4), (6, 7)]
+    assert true_runs(np.zeros(3, bool)) == [] and true_runs(np.ones(2, bool)) == [(0, 2)]
+
+
+@pytest.mark.parametrize("name", ["pdal_no-color.ptx", "pdal_test.pts"])
+def test_the_writer_refuses_a_file_changed_since_it_was_read(tmp_path, name):
+    path = tmp_path / name
+    path.write_bytes((REAL / name).read_bytes())
+    scan = read_scan(path)
+    write_scan(scan, np.ones(len(scan), bool), tmp_path / f"out_{name}")
+    assert (tmp_path / f"out_{name}").read_text().splitlines()[:3] == path.read_text().splitlines()[:3]
+    with open(path, "a") as handle:
+        handle.write("\n")
+    with pytest.raises(ScanInputError, match="changed since it was read"):
+        write_scan(scan, np.ones(len(scan), bool), tmp_path / f"again_{name}")
+    path.unlink()
+    with pytest.raises(ScanInputError, match="gone since it was read"):
+        write_scan(scan, np.ones(len(scan), bool), tmp_path / f"again_{name}")
+
+
+def test_a_rigid_ptx_scan_is_judged_in_its_point_lines_own_frame(tmp_path):
+    full = read_scan(REAL / "pdal_no-color.ptx")          # every line a return: no copy
+    whole, _ = station_points(full, full.stations[0])
+    assert len(full.stations[0].index) == len(full) and np.shares_memory(whole, full.source["table"])
+    # A rotated, moved scan of 2 x 2 lines, one a no-return: its three returns' own coordinates.
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    matrix = [[c, s_, 0, 0], [-s_, c, 0, 0], [0, 0, 1, 0], [500000.5, 4000000.25, 100, 1]]
+    head = ["2", "2", "500000.5 4000000.25 100", "1 0 0", "0 1 0", "0 0 1"] + [" ".join(map(str, r)) for r in matrix]
+    body = ["1.5 2.5 0.5 0.3", "0 0 0 0.5", "-3.25 4 1 0.7", "7 -1.5 2.25 0.9"]
+    (tmp_path / "grid.ptx").write_text("\n".join(head + body) + "\n")
+    scan = read_scan(tmp_path / "grid.ptx")
+    station = scan.stations[0]
+    local, _ = station_points(scan, station)
+    assert np.array_equal(station.index, [0, 2, 3])
+    assert np.array_equal(local, [[1.5, 2.5, 0.5], [-3.25, 4, 1], [7, -1.5, 2.25]])
+    assert np.allclose(local, (scan.points[station.index] - station.translation) @ station.rotation, atol=1e-6)
+    scaled = read_scan(REAL / "pdal_multiple-and-transform.ptx")
+    assert scaled.stations[0].sensor_frame is None               # z scaled by 2: the nearest rotation
+    assert scaled.stations[1].sensor_frame is not None
