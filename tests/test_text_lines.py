@@ -105,3 +105,20 @@ def test_a_rigid_ptx_scan_is_judged_in_its_point_lines_own_frame(tmp_path):
     scaled = read_scan(REAL / "pdal_multiple-and-transform.ptx")
     assert scaled.stations[0].sensor_frame is None               # z scaled by 2: the nearest rotation
     assert scaled.stations[1].sensor_frame is not None
+
+
+def test_an_xyz_file_with_comments_header_and_indented_rows(tmp_path):
+    text = ("# exported\nx y z intensity\n1 2 3 10\n  4 5 6 11\n// note\n\n7 8 9 12\n%end\n")
+    path = tmp_path / "scan.xyz"
+    path.write_text(text)
+    scan = read_scan(path)
+    assert np.array_equal(scan.points, [[1, 2, 3], [4, 5, 6], [7, 8, 9]])
+    assert scan.source["header_names"] == ["x", "y", "z", "intensity"]
+    write_scan(scan, np.array([True, False, True]), tmp_path / "out.xyz")
+    assert (tmp_path / "out.xyz").read_text() == text.replace("  4 5 6 11\n", "")
+    write_scan(scan, np.ones(3, bool), tmp_path / "marked.xyz", mark=np.array([0, 1, 0], np.uint8))
+    marked = (tmp_path / "marked.xyz").read_text().splitlines()
+    assert marked[1] == "x y z intensity virtual" and marked[3] == "  4 5 6 11 1" and marked[2] == "1 2 3 10 0"
+    path.write_text(text + "1 1 1 1\n")
+    with pytest.raises(ScanInputError, match="changed since it was read"):
+        write_scan(scan, np.ones(3, bool), tmp_path / "again.xyz")

@@ -5,14 +5,16 @@ number formatting survive; comment lines (#, //) and a non-numeric header line a
 """
 from __future__ import annotations
 
-import io
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from model.errors import ScanInputError
+from model.indices import compact_indices
 from model.scan_io.scan import Scan, label_column
+from model.scan_io.text_lines import FileLines, TextLines, load_table, read_text_lines, source_lines, true_runs, write_lines
 
 _SPLIT = re.compile(r"[,\s;]+")
 
@@ -23,50 +25,70 @@ def _is_comment(line: str) -> bool:
 
 
 def read_text(path: Path) -> Scan:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as error:
-        raise ScanInputError(f"{path.name}: not a text point file (bytes that are not UTF-8 text)") from error
-    lines = text.splitlines()
-    data_rows = [i for i, line in enumerate(lines) if not _is_comment(line)]
+    origin = FileLines.of(path, "text point")   # the writer reads the lines again (text_lines.FileLines)
+    lines = read_text_lines(path, "text point")
+    data_rows = _data_rows(lines)
     # A first line with letters is a column header ("x y z intensity"): kept, not parsed.
     header_row = None
-    if data_rows and re.search(r"[A-DF-Za-df-z]", lines[data_rows[0]]):
-        header_row, data_rows = data_rows[0], data_rows[1:]
-    if not data_rows:
+    if len(data_rows) and re.search(r"[A-DF-Za-df-z]", lines[int(data_rows[0])]):
+        header_row, data_rows = int(data_rows[0]), data_rows[1:]
+    if not len(data_rows):
         raise ScanInputError(f"{path.name}: the file holds no points")
-    xyz, (labels, note) = _parse_columns([lines[i] for i in data_rows], path.name, data_rows)
+    table, (labels, note) = _parse_columns(_rows(lines, data_rows), path.name, data_rows)
+    header_names = _SPLIT.split(lines[header_row].strip()) if header_row is not None else []
     if header_row is not None:  # a column named label/virtual (a --mark output) is the ground truth
-        names = [n.lower() for n in _SPLIT.split(lines[header_row].strip())]
+        names = [n.lower() for n in header_names]
         column = next((k for k, n in enumerate(names) if n in ("label", "virtual")), None)
         if column is not None and column >= 3:
-            values = np.array([float(_SPLIT.split(lines[i].strip())[column]) for i in data_rows])
+            values = table[:, column] if column < table.shape[1] else \
+                np.array([float(_SPLIT.split(lines[int(i)].strip())[column]) for i in data_rows])
             labels, note = (values > 0).astype(np.uint8), None
-    return Scan(points=xyz, format="text", labels=labels, info={"labels_note": note} if note else {},
-                source={"lines": lines, "data_rows": np.asarray(data_rows), "header_row": header_row})
+    points = table[:, :3]
+    points.flags.writeable = False   # a view of the table the conversions read
+    return Scan(points=points, format="text", labels=labels, info={"labels_note": note} if note else {},
+                source={"lines": origin, "data_rows": compact_indices(data_rows, len(lines)),
+                        "header_row": header_row, "header_names": header_names, "table": table})
 
 
-def _parse_columns(rows: list[str], name: str, line_numbers: list[int]):
-    """x, y, z (and a 3DRN label column where there is one). numpy's C parser handles the common
-    case of one delimiter and equal rows in a fraction of a second per million points; anything
+def _data_rows(lines: Sequence[str]) -> np.ndarray:
+    """The lines that are not comments or blank (_is_comment). For TextLines only the lines whose
+    first byte could begin one (whitespace, #, /, %) are decoded."""
+    if not isinstance(lines, TextLines):
+        return np.array([i for i, line in enumerate(lines) if not _is_comment(line)], dtype=np.int64)
+    first = lines.first_bytes()
+    unsure = np.isin(first, np.frombuffer(b" \t\x0b\x0c#/%", dtype=np.uint8))
+    data = (first >= 0) & ~unsure
+    for k in np.flatnonzero(unsure):
+        data[k] = not _is_comment(lines[int(k)])
+    return np.flatnonzero(data)
+
+
+def _rows(lines: Sequence[str], data_rows: np.ndarray) -> Sequence[str]:
+    """The data rows: a slice where they follow one another (the usual file), else a list."""
+    first, last = int(data_rows[0]), int(data_rows[-1])
+    if last - first + 1 == len(data_rows):
+        return lines[first:last + 1]
+    return [lines[int(i)] for i in data_rows]
+
+
+def _parse_columns(rows: Sequence[str], name: str, line_numbers):
+    """Every column as a table (x, y, z first) and a 3DRN label column where there is one. numpy's
+    C parser handles the common case of one delimiter and equal rows, a chunk at a time; anything
     irregular falls back to splitting each line, which also finds the line to blame."""
     first = rows[0]
     delimiter = "," if "," in first else ("\t" if "\t" in first else (";" if ";" in first else None))
-    try:
-        table = np.loadtxt(io.StringIO("\n".join(rows)), delimiter=delimiter, dtype=np.float64, ndmin=2)
-        if table.shape[1] >= 3:
-            return table[:, :3].copy(), label_column(table[:, 3]) if table.shape[1] == 4 else (None, None)
-    except ValueError:
-        pass
+    table = load_table(rows, delimiter, 3)
+    if table is not None:
+        return table, label_column(table[:, 3]) if table.shape[1] == 4 else (None, None)
     fields = [_SPLIT.split(row.strip()) for row in rows]
-    short = next((n for n, f in zip(line_numbers, fields) if len(f) < 3), None)
+    short = next((int(n) for n, f in zip(line_numbers, fields) if len(f) < 3), None)
     if short is not None:
         raise ScanInputError(f"{name}: line {short + 1} has fewer than 3 columns (x y z expected)")
     try:
-        xyz = np.array([f[:3] for f in fields], dtype=np.float64)
+        np.array([f[:3] for f in fields], dtype=np.float64)
     except ValueError as error:
         raise ScanInputError(f"{name}: a coordinate is not a number ({error})") from error
-    return xyz, _label_column(fields)
+    return _parse_all(rows, line_numbers), _label_column(fields)
 
 
 def _label_column(fields: list[list[str]]) -> tuple[np.ndarray | None, str | None]:
@@ -86,31 +108,30 @@ def _delimiter(line: str) -> str:
 
 
 def write_text(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
-    """The kept lines verbatim; --mark appends a column (1 = virtual), named `virtual` in the
-    header line where the file has one."""
-    lines, data_rows = scan.source["lines"], scan.source["data_rows"]
+    """The kept lines verbatim (runs of them copied at once); --mark appends a column (1 = virtual),
+    named `virtual` in the header line where the file has one."""
+    lines, data_rows = source_lines(scan.source["lines"]), scan.source["data_rows"]
     header_row = scan.source.get("header_row")
-    dropped = set(data_rows[~keep].tolist())
-    suffix = {}
-    if mark is not None:
-        delimiter = _delimiter(lines[data_rows[0]])
+    written = np.ones(len(lines), dtype=bool)   # comments, blank lines and the header stay
+    written[data_rows[~np.asarray(keep, dtype=bool)]] = False
+    with open(path, "w", encoding="utf-8") as handle:
+        if mark is None:
+            for start, stop in true_runs(written):
+                write_lines(handle, lines, start, stop)
+            return
+        delimiter = _delimiter(lines[int(data_rows[0])])
         suffix = {row: f"{delimiter}{int(m)}" for row, m in zip(data_rows.tolist(), mark)}
         if header_row is not None:
             suffix[header_row] = f"{delimiter}virtual"
-    with open(path, "w", encoding="utf-8") as handle:
-        for i, line in enumerate(lines):
-            if i not in dropped:
-                handle.write(line + suffix.get(i, "") + "\n")
+        for i in np.flatnonzero(written).tolist():
+            handle.write(lines[i] + suffix.get(i, "") + "\n")
 
 
 def columns_text(scan: Scan) -> dict[str, np.ndarray]:
     """Columns after x y z, named by the header line where there is one (column_4... otherwise)."""
     from model.scan_io.numeric import integral_column
 
-    lines, rows = scan.source["lines"], scan.source["data_rows"]
-    header_row = scan.source.get("header_row")
-    table = _parse_all([lines[i] for i in rows], rows)
-    names = _SPLIT.split(lines[header_row].strip()) if header_row is not None else []
+    table, names = scan.source["table"], scan.source["header_names"]
     out = {}
     for k in range(3, table.shape[1]):
         name = names[k] if k < len(names) else f"column_{k + 1}"

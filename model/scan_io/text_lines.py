@@ -100,6 +100,15 @@ class TextLines(Sequence):
             out.write(b"\n")
             k = b - self._first + 1
 
+    def first_bytes(self) -> np.ndarray:
+        """Each line's first byte (int16), -1 for an empty line: to sort lines without decoding them."""
+        starts = self._starts[self._first:self._first + self._count]
+        ends = self._ends[self._first:self._first + self._count]
+        out = np.full(self._count, -1, dtype=np.int16)
+        filled = ends > starts
+        out[filled] = np.frombuffer(self._data, dtype=np.uint8)[starts[filled]]
+        return out
+
     def text(self, start: int = 0, stop: int | None = None) -> str:
         """Lines start .. stop - 1, each followed by \\n: one decode of their bytes."""
         stop = self._count if stop is None else min(stop, self._count)
