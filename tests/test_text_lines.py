@@ -122,3 +122,16 @@ def test_an_xyz_file_with_comments_header_and_indented_rows(tmp_path):
     path.write_text(text + "1 1 1 1\n")
     with pytest.raises(ScanInputError, match="changed since it was read"):
         write_scan(scan, np.ones(3, bool), tmp_path / "again.xyz")
+
+
+@pytest.mark.parametrize("body", ["1.5 2 3\n  4 5 6\n7 8.25 9\n10 11 12\n",        # rows one after another
+                                  "1.5 2 3\n\n  4 5 6\n7 8.25 9\n10 11 12\n\n"])   # a blank line among them
+def test_an_ascii_pcd_keeps_its_rows_verbatim(tmp_path, body):
+    header = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 4\nHEIGHT 1\n"
+              "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA ascii\n")
+    (tmp_path / "in.pcd").write_text(header + body)
+    scan = read_scan(tmp_path / "in.pcd")
+    assert np.allclose(scan.points, [[1.5, 2, 3], [4, 5, 6], [7, 8.25, 9], [10, 11, 12]])
+    write_scan(scan, np.array([True, False, True, True]), tmp_path / "out.pcd")
+    out = (tmp_path / "out.pcd").read_text()
+    assert out.endswith("DATA ascii\n1.5 2 3\n7 8.25 9\n10 11 12\n") and "POINTS 3" in out and "WIDTH 3" in out

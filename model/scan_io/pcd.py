@@ -13,6 +13,7 @@ points become NaN, as PCL marks a missing point. --mark adds a `virtual` U1 fiel
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from model.scan_io.numeric import check_record_count, parse_rows
 from model.scan_io.pose import quaternion_matrix
 from model.scan_io.scan import Scan, Station, coordinates
 from model.scan_io.table import Table, number_columns, with_virtual_field
+from model.scan_io.text_lines import nonblank_rows, rows_at, text_lines_of, true_runs, write_lines
 
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4",
           ("U", 8): "<u8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
@@ -113,13 +115,14 @@ def _decode(data: bytes, start: int, kind: str, dtype: np.dtype, count: int, nam
             pos += nbytes
         return records, None
     if kind == "ascii":
-        rows = data[start:].decode("utf-8", errors="strict").splitlines()
-        rows = [r for r in rows if r.strip()]
-        if len(rows) < count:
+        lines = text_lines_of(data[start:])   # kept for the writer without a string per line
+        filled = nonblank_rows(lines)
+        if len(filled) < count:
             raise ScanInputError(f"{name}: the header promises {count} points but the file holds only "
-                                 f"{len(rows)} (truncated?)")
+                                 f"{len(filled)} (truncated?)")
+        rows = rows_at(lines, filled[:count]) if count else []
         width = sum(int(np.prod(dtype.fields[n][0].shape or (1,))) for n in dtype.names)
-        table = parse_rows(rows[:count], name, 0, min_columns=width)
+        table = parse_rows(rows, name, 0, min_columns=width)
         records = np.empty(count, dtype=dtype)
         col = 0
         for field_name in dtype.names:
@@ -128,7 +131,7 @@ def _decode(data: bytes, start: int, kind: str, dtype: np.dtype, count: int, nam
             values = table[:, col:col + k]
             records[field_name] = values[:, 0] if not field.shape else values
             col += k
-        return records, rows[:count]
+        return records, rows
     raise ScanInputError(f"{name}: PCD DATA {kind!r} is not ascii, binary or binary_compressed")
 
 
@@ -202,8 +205,9 @@ def columns_pcd(scan: Scan) -> dict[str, np.ndarray]:
 
 
 def _write(path: Path, header: list[str], values: dict, kind: str, records: np.ndarray,
-           rows: list[str] | None) -> None:
-    """The header's own lines with the counts (and fields) of `records`, then the data."""
+           rows: Sequence[str] | None, row_keep: np.ndarray | None = None) -> None:
+    """The header's own lines with the counts (and fields) of `records`, then the data: for ascii
+    the source's `rows` where `row_keep` holds (all of them without it), else rows made anew."""
     dtype = records.dtype
     height = int(values.get("HEIGHT", ["1"])[0]) if len(records) and "HEIGHT" in values else 1
     width = len(records) // max(height, 1)
@@ -231,8 +235,9 @@ def _write(path: Path, header: list[str], values: dict, kind: str, records: np.n
             handle.write(struct.pack("<II", len(packed), len(raw)) + packed)
         else:
             if rows is None:
-                rows = _ascii_rows(records)
-            handle.write(("\n".join(rows) + ("\n" if rows else "")).encode("utf-8"))
+                rows, row_keep = _ascii_rows(records), None
+            for first, stop in true_runs(np.ones(len(rows), bool) if row_keep is None else row_keep):
+                write_lines(handle, rows, first, stop)
 
 
 def _ascii_rows(records: np.ndarray) -> list[str]:
@@ -256,14 +261,14 @@ def write_pcd(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None 
         for n in _xyz_names(records.dtype, path.name):
             if records.dtype.fields[n][0].kind == "f":
                 records[n][~keep] = np.nan
-        rows = None if rows is None or (~keep).any() else rows
+        rows, row_keep = (None if rows is None or (~keep).any() else rows), None
     else:
         records = records[keep]
-        rows = None if rows is None else [r for r, k in zip(rows, keep) if k]
+        row_keep = np.asarray(keep, dtype=bool)
     if mark is not None:
         kept_mark = mark if src["height"] > 1 else mark[keep]
         records, rows = with_virtual_field(records, np.asarray(kept_mark, dtype=np.uint8)), None
-    _write(path, src["header"], src["values"], src["kind"], records, rows)
+    _write(path, src["header"], src["values"], src["kind"], records, rows, row_keep)
 
 
 def write_pcd_table(table: Table, path: Path) -> None:

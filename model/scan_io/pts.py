@@ -13,9 +13,9 @@ import numpy as np
 
 from model.errors import ScanInputError
 from model.scan_io.numeric import integral_column, parse_rows, read_lines
-from model.scan_io.text_lines import FileLines, source_lines, true_runs, write_lines
 from model.scan_io.scan import Scan
 from model.scan_io.table import Table
+from model.scan_io.text_lines import FileLines, source_lines, true_runs, write_lines
 
 COLUMN_NAMES = ("intensity", "red", "green", "blue")
 

@@ -14,7 +14,8 @@ import numpy as np
 from model.errors import ScanInputError
 from model.indices import compact_indices
 from model.scan_io.scan import Scan, label_column
-from model.scan_io.text_lines import FileLines, TextLines, load_table, read_text_lines, source_lines, true_runs, write_lines
+from model.scan_io.text_lines import (FileLines, TextLines, load_table, read_text_lines, rows_at, source_lines,
+                                      true_runs, write_lines)
 
 _SPLIT = re.compile(r"[,\s;]+")
 
@@ -34,7 +35,7 @@ def read_text(path: Path) -> Scan:
         header_row, data_rows = int(data_rows[0]), data_rows[1:]
     if not len(data_rows):
         raise ScanInputError(f"{path.name}: the file holds no points")
-    table, (labels, note) = _parse_columns(_rows(lines, data_rows), path.name, data_rows)
+    table, (labels, note) = _parse_columns(rows_at(lines, data_rows), path.name, data_rows)
     header_names = _SPLIT.split(lines[header_row].strip()) if header_row is not None else []
     if header_row is not None:  # a column named label/virtual (a --mark output) is the ground truth
         names = [n.lower() for n in header_names]
@@ -61,14 +62,6 @@ def _data_rows(lines: Sequence[str]) -> np.ndarray:
     for k in np.flatnonzero(unsure):
         data[k] = not _is_comment(lines[int(k)])
     return np.flatnonzero(data)
-
-
-def _rows(lines: Sequence[str], data_rows: np.ndarray) -> Sequence[str]:
-    """The data rows: a slice where they follow one another (the usual file), else a list."""
-    first, last = int(data_rows[0]), int(data_rows[-1])
-    if last - first + 1 == len(data_rows):
-        return lines[first:last + 1]
-    return [lines[int(i)] for i in data_rows]
 
 
 def _parse_columns(rows: Sequence[str], name: str, line_numbers):

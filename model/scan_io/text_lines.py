@@ -80,14 +80,16 @@ class TextLines(Sequence):
             yield self[k]
 
     def write(self, handle, start: int, stop: int, chunk_bytes: int = _VALIDATE_CHUNK) -> None:
-        """Lines start .. stop - 1 to a text file handle, each followed by \n: their bytes as they
-        are (a \r\n break as \n), at most `chunk_bytes` at a time, never decoded: a 10M-line run
+        """Lines start .. stop - 1 to a text file handle, each followed by \\n: their bytes as they
+        are (a \\r\\n break as \\n), at most `chunk_bytes` at a time, never decoded: a 10M-line run
         as one string, then encoded again, was 1.2 GB at once."""
         stop = min(stop, self._count)
         if stop <= start:
             return
-        handle.flush()   # what the handle holds goes first
-        out = handle.buffer
+        text_mode = hasattr(handle, "buffer")
+        if text_mode:
+            handle.flush()   # what the text handle holds goes first
+        out = handle.buffer if text_mode else handle
         k = start
         while k < stop:
             a = self._first + k
@@ -159,29 +161,56 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def write_lines(handle, lines: Sequence[str], start: int, stop: int) -> None:
-    """Lines start .. stop - 1 of `lines` to a text file handle, each followed by \n: for a writer
-    that copies runs of lines verbatim."""
+    """Lines start .. stop - 1 of `lines` to a file handle (text, or binary: UTF-8), each followed
+    by \\n: for a writer that copies runs of lines verbatim."""
     if isinstance(lines, TextLines):
         lines.write(handle, start, stop)
         return
     for k in range(start, stop, PARSE_CHUNK_LINES):
-        handle.write("".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)]))
+        text = "".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)])
+        handle.write(text if hasattr(handle, "buffer") else text.encode("utf-8"))
 
 
 def read_text_lines(path: Path, kind: str) -> Sequence[str]:
     """The file's lines (TextLines, or a list of strings for unusual line breaks), or one clear
     error for bytes that are not UTF-8 text."""
     data = path.read_bytes()
-    decoder = codecs.getincrementaldecoder("utf-8")()
     try:
-        for start in range(0, len(data), _VALIDATE_CHUNK):   # validated a chunk at a time: no 2nd copy
-            decoder.decode(data[start:start + _VALIDATE_CHUNK])
-        decoder.decode(b"", final=True)
+        return text_lines_of(data)
     except UnicodeDecodeError:
         raise ScanInputError(f"{path.name}: not a {kind} file (bytes that are not UTF-8 text)") from None
+
+
+def text_lines_of(data: bytes) -> Sequence[str]:
+    """The lines of UTF-8 bytes (UnicodeDecodeError where they are not), as read_text_lines."""
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    for start in range(0, len(data), _VALIDATE_CHUNK):   # validated a chunk at a time: no 2nd copy
+        decoder.decode(data[start:start + _VALIDATE_CHUNK])
+    decoder.decode(b"", final=True)
     if any(mark in data for mark in _OTHER_BREAKS) or _lone_carriage_return(data):
         return data.decode("utf-8").splitlines()
     return TextLines.of_bytes(data)
+
+
+def nonblank_rows(lines: Sequence[str]) -> np.ndarray:
+    """The lines holding anything but whitespace; for TextLines only those whose first byte is
+    whitespace are decoded."""
+    if not isinstance(lines, TextLines):
+        return np.array([i for i, line in enumerate(lines) if line.strip()], dtype=np.int64)
+    first = lines.first_bytes()
+    unsure = np.isin(first, np.frombuffer(b" \t\x0b\x0c", dtype=np.uint8))
+    keep = (first >= 0) & ~unsure
+    for k in np.flatnonzero(unsure):
+        keep[k] = bool(lines[int(k)].strip())
+    return np.flatnonzero(keep)
+
+
+def rows_at(lines: Sequence[str], rows: np.ndarray) -> Sequence[str]:
+    """Those lines: a slice where they follow one another (the usual file), else a list."""
+    first, last = int(rows[0]), int(rows[-1])
+    if last - first + 1 == len(rows):
+        return lines[first:last + 1]
+    return [lines[int(i)] for i in rows]
 
 
 def _lone_carriage_return(data: bytes) -> bool:
