@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     # Imported here so that `vpr --help` and argument errors answer without loading anything.
     from model.bundle_loader import BackgroundBundle
     from model.clean import clean_scan, limit_malloc_arenas
-    from model.scan_io import read_scan, resolve_output_format, write_scan
+    from model.scan_io import one_read_for_writes, read_scan, resolve_output_format, write_scan
     from model.scan_io.origin import sidecar_origin
 
     limit_malloc_arenas()
@@ -141,10 +141,11 @@ def run(args: argparse.Namespace) -> int:
     say(f"writing {args.output.name}")
     t1 = time.perf_counter()
     keep = np.ones(len(scan), dtype=bool) if args.mark else result.labels == 0
-    write_scan(scan, keep, args.output, output_format=args.output_format,
-               mark=result.labels if args.mark else None)
-    if args.virtual_out:
-        write_scan(scan, result.labels == 1, args.virtual_out, output_format=args.output_format)
+    with one_read_for_writes(scan):   # a text scan's file read once for both outputs
+        write_scan(scan, keep, args.output, output_format=args.output_format,
+                   mark=result.labels if args.mark else None)
+        if args.virtual_out:
+            write_scan(scan, result.labels == 1, args.virtual_out, output_format=args.output_format)
     if args.labels_out:
         np.save(args.labels_out, result.labels)
     if args.scores_out:

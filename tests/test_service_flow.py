@@ -194,6 +194,15 @@ def test_a_job_reads_the_scans_intensity_unless_told_not_to(acme, tmp_path):
     scores_read = np.load(io.BytesIO(acme.artifact(read["id"], "scores")))
     scores_ignored = np.load(io.BytesIO(acme.artifact(ignored["id"], "scores")))
     assert not np.array_equal(scores_read, scores_ignored)
+    # The cleaned scan and the virtual points, both written from one read of the PTS's lines
+    # (formats.one_read_for_writes), are the upload's point lines split by the labels.
+    labels = np.load(io.BytesIO(acme.artifact(read["id"], "labels")))
+    assert labels.any(), "the street's ghosts were to give a virtual artifact"
+    point_lines = pts.read_text().splitlines()[1:]
+    cleaned, virtual = (acme.artifact(read["id"], name).decode().splitlines() for name in ("cleaned", "virtual"))
+    assert [int(cleaned[0]), int(virtual[0])] == [int((labels == 0).sum()), int(labels.sum())]
+    assert cleaned[1:] == [line for line, label in zip(point_lines, labels) if label == 0]
+    assert virtual[1:] == [line for line, label in zip(point_lines, labels) if label == 1]
 
 
 def test_a_job_removes_points_only_as_part_of_a_ghost_region_unless_told_not_to(acme, tmp_path):

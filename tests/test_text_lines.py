@@ -10,7 +10,7 @@ import pytest
 import model.scan_io.text_lines as text_lines
 from model.clean import station_points
 from model.errors import ScanInputError
-from model.scan_io import read_scan, write_scan
+from model.scan_io import one_read_for_writes, read_scan, write_scan
 from model.scan_io.text_lines import TextLines, load_table, read_text_lines, true_runs, write_lines
 from tests.test_formats_real import REAL
 
@@ -84,6 +84,48 @@ def test_the_writer_refuses_a_file_changed_since_it_was_read(tmp_path, name):
     path.unlink()
     with pytest.raises(ScanInputError, match="gone since it was read"):
         write_scan(scan, np.ones(len(scan), bool), tmp_path / f"again_{name}")
+
+
+def _xyz_text() -> bytes:
+    rng = np.random.default_rng(3)
+    rows = "".join(f"{x:.4f} {y:.4f} {z:.4f} {i}\n" for (x, y, z), i in zip(rng.normal(size=(500, 3)) * 5,
+                                                                          rng.integers(0, 255, 500)))
+    return ("# x y z intensity\n" + rows).encode()
+
+
+@pytest.mark.parametrize("name", ["pdal_no-color.ptx", "pdal_test.pts", "scan.xyz"])
+def test_the_cleaned_scan_and_its_virtual_points_read_the_file_once(tmp_path, name):
+    """Inside one_read_for_writes the second writer uses the lines the first read: the file may
+    go in between and both outputs are still those written without the hold. After the block the
+    scan reads its file again, and so refuses a file that is gone."""
+    path = tmp_path / name
+    path.write_bytes(_xyz_text() if name == "scan.xyz" else (REAL / name).read_bytes())
+    scan = read_scan(path)
+    keep = np.arange(len(scan)) % 3 != 0
+    write_scan(scan, keep, tmp_path / f"kept_alone_{name}")
+    write_scan(scan, ~keep, tmp_path / f"removed_alone_{name}")
+    with one_read_for_writes(scan):
+        write_scan(scan, keep, tmp_path / f"kept_{name}")
+        path.unlink()   # the second write must not need the file
+        write_scan(scan, ~keep, tmp_path / f"removed_{name}")
+    assert (tmp_path / f"kept_{name}").read_bytes() == (tmp_path / f"kept_alone_{name}").read_bytes()
+    assert (tmp_path / f"removed_{name}").read_bytes() == (tmp_path / f"removed_alone_{name}").read_bytes()
+    with pytest.raises(ScanInputError, match="gone since it was read"):
+        write_scan(scan, keep, tmp_path / f"again_{name}")
+
+
+def test_a_converted_output_reads_no_lines_inside_the_hold(tmp_path):
+    """Where the output is another format no writer copies lines: the hold reads nothing (the
+    file may be gone from the start) and the conversion is the one made without it."""
+    path = tmp_path / "scan.ptx"
+    path.write_bytes((REAL / "pdal_no-color.ptx").read_bytes())
+    scan = read_scan(path)
+    keep = np.ones(len(scan), bool)
+    write_scan(scan, keep, tmp_path / "alone.ply", output_format="ply")
+    path.unlink()
+    with one_read_for_writes(scan):
+        write_scan(scan, keep, tmp_path / "held.ply", output_format="ply")
+    assert (tmp_path / "held.ply").read_bytes() == (tmp_path / "alone.ply").read_bytes()
 
 
 def test_a_rigid_ptx_scan_is_judged_in_its_point_lines_own_frame(tmp_path):

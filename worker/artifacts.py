@@ -25,20 +25,21 @@ class ArtifactWriter:
 
     def write_all(self, read_seconds: float) -> dict[str, tuple[Path, str]]:
         """name -> (local path, download file name)."""
-        from model.scan_io import write_scan
+        from model.scan_io import one_read_for_writes, write_scan
 
         labels = self.result.labels
         files: dict[str, tuple[Path, str]] = {}
         mark = bool(self.options.get("mark"))
         cleaned = self.folder / f"cleaned{self.extension}"
         keep = np.ones(len(labels), bool) if mark else labels == 0
-        write_scan(self.scan, keep, cleaned, output_format=self.format,
-                   mark=labels if mark else None)
-        files["cleaned"] = (cleaned, f"{self.stem}_clean{self.extension}")
-        if labels.any():
-            virtual = self.folder / f"virtual{self.extension}"
-            write_scan(self.scan, labels == 1, virtual, output_format=self.format)
-            files["virtual"] = (virtual, f"{self.stem}_virtual{self.extension}")
+        with one_read_for_writes(self.scan):   # a text scan's file read once for both outputs
+            write_scan(self.scan, keep, cleaned, output_format=self.format,
+                       mark=labels if mark else None)
+            files["cleaned"] = (cleaned, f"{self.stem}_clean{self.extension}")
+            if labels.any():
+                virtual = self.folder / f"virtual{self.extension}"
+                write_scan(self.scan, labels == 1, virtual, output_format=self.format)
+                files["virtual"] = (virtual, f"{self.stem}_virtual{self.extension}")
         for name, array in (("labels", labels.astype(np.uint8)), ("scores", self.result.scores.astype(np.float32))):
             path = self.folder / f"{name}.npy"
             np.save(path, array)

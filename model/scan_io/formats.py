@@ -7,6 +7,7 @@ Table (what `--output-format` converts through: model/scan_io/table.py).
 from __future__ import annotations
 
 import re
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -18,6 +19,7 @@ from model.projection import check_points
 from model.scan_io import e57, las, npy, pcd, ply, ptx, pts, text
 from model.scan_io.scan import Scan
 from model.scan_io.table import Table, common_name
+from model.scan_io.text_lines import lines_read_once
 
 
 @dataclass(frozen=True)
@@ -212,6 +214,14 @@ def _table(scan: Scan, keep: np.ndarray, mark: np.ndarray | None) -> Table:
                                       pose_known=station.pose_known))
     return Table(points=scan.points[rows], columns=columns, stations=stations,
                  mark=None if mark is None else np.asarray(mark, dtype=np.uint8)[rows])
+
+
+@contextmanager
+def one_read_for_writes(scan: Scan):
+    """Several write_scan calls of one scan inside the block (the cleaned scan and its virtual
+    points) read a text scan's file once between them (text_lines.lines_read_once)."""
+    with lines_read_once(scan.source):
+        yield
 
 
 def write_scan(scan: Scan, keep: np.ndarray, path: Path | str, output_format: str | None = None,

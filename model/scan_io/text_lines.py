@@ -15,6 +15,7 @@ from __future__ import annotations
 import codecs
 import io
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -149,9 +150,41 @@ class FileLines:
         return read_text_lines(self.path, self.kind)
 
 
+class LinesReadOnce:
+    """A FileLines read at most once: while one scan's outputs are written (the cleaned scan, then
+    its virtual points) the second writer uses the lines the first read. Reading a 10M-point PTX's
+    300 MB again took about 2.5 s; holding them between the two writes costs no more memory than
+    the first write already held."""
+
+    def __init__(self, origin: FileLines):
+        self.origin = origin
+        self._lines: Sequence[str] | None = None
+
+    def lines(self) -> Sequence[str]:
+        if self._lines is None:
+            self._lines = self.origin.lines()
+        return self._lines
+
+
+@contextmanager
+def lines_read_once(source):
+    """Within the block a text scan's writers read its file at most once (not at all where no
+    writer copies lines: another output format); after it the source reads again as before."""
+    origin = source.get("lines") if isinstance(source, dict) else None
+    if not isinstance(origin, FileLines):
+        yield
+        return
+    source["lines"] = LinesReadOnce(origin)
+    try:
+        yield
+    finally:
+        source["lines"] = origin
+
+
 def source_lines(lines) -> Sequence[str]:
-    """A text scan's lines as its source keeps them: read again (FileLines) or held."""
-    return lines.lines() if isinstance(lines, FileLines) else lines
+    """A text scan's lines as its source keeps them: read again (FileLines), read once for several
+    writers (LinesReadOnce) or held."""
+    return lines.lines() if isinstance(lines, (FileLines, LinesReadOnce)) else lines
 
 
 def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
