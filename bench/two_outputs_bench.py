@@ -6,8 +6,8 @@ for both (`one_read_for_writes`) or once per output.
 
 Generates bench.formats_bench's room as a PTX (one scan, a translated pose, x y z intensity), a PTS
 and an XYZ, then runs each case in its own process (its peak RSS, VmHWM, is its own, reading
-included): read_scan, then 90 % of the points written as the cleaned scan and the other 10 % as
-the virtual ones. Prints a markdown table (docs/PERFORMANCE.md keeps the latest).
+included): read_scan, then 90 % of the points written as the cleaned scan and the other 10 % (runs
+of 1,000 points) as the virtual ones. Prints a markdown table (docs/PERFORMANCE.md keeps the latest).
 """
 from __future__ import annotations
 
@@ -61,7 +61,9 @@ def run_case(case: str, path: Path) -> None:
     start = time.perf_counter()
     scan = read_scan(path)
     read_seconds = time.perf_counter() - start
-    virtual = np.arange(len(scan)) % 10 == 0
+    # 10 % virtual in runs of 1,000 points, as ghost regions come in a scan's order (a mask of
+    # single points costs the writers per run, not per byte).
+    virtual = (np.arange(len(scan)) // 1000) % 10 == 0
     hold = one_read_for_writes(scan) if case == "read once" else contextlib.nullcontext()
     start = time.perf_counter()
     with hold:
@@ -75,6 +77,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--millions", type=float, default=10.0)
     parser.add_argument("--dir", type=Path, help="where to put the generated files (default: a temp dir)")
+    parser.add_argument("--formats", nargs="+", choices=("ptx", "pts", "xyz"), default=["ptx", "pts", "xyz"])
     parser.add_argument("--case", choices=CASES, help=argparse.SUPPRESS)
     parser.add_argument("--file", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -85,7 +88,8 @@ def main() -> None:
         files = generate(Path(tmp), args.millions)
         print("| format | points | case | read (s) | both writes (s) | peak RSS |")
         print("|---|---|---|---|---|---|")
-        for kind, path in files.items():
+        for kind in args.formats:
+            path = files[kind]
             for case in CASES:
                 output = subprocess.run([sys.executable, "-m", "bench.two_outputs_bench", "--case", case,
                                          "--file", str(path)], check=True, capture_output=True, text=True).stdout

@@ -128,6 +128,34 @@ def test_a_converted_output_reads_no_lines_inside_the_hold(tmp_path):
     assert (tmp_path / "held.ply").read_bytes() == (tmp_path / "alone.ply").read_bytes()
 
 
+def _ptx_scan_text(rows: list[str]) -> str:
+    header = [str(len(rows)), "1", "0 0 0", "1 0 0", "0 1 0", "0 0 1", "1 0 0 0", "0 1 0 0", "0 0 1 0", "0 0 0 1"]
+    return "\n".join(header + rows) + "\n"
+
+
+@pytest.mark.parametrize("mixed_widths", [False, True])
+def test_a_ptx_writes_each_removed_line_as_a_no_return_of_its_own_width(tmp_path, monkeypatch, mixed_widths):
+    """Runs of removed lines are written as no-returns at once where the scan's lines are alike,
+    line by line where their widths differ; either way each is the no-return of its line's fields."""
+    import model.scan_io.ptx as ptx
+
+    monkeypatch.setattr(ptx, "NO_RETURN_CHUNK", 3)   # runs longer than a chunk too
+    rng = np.random.default_rng(5)
+    rows = [f"{x:.3f} {y:.3f} {z:.3f} 0.4" + (" 10 20 30" if mixed_widths and k % 7 == 0 else "")
+            for k, (x, y, z) in enumerate(rng.normal(size=(60, 3)) + 5)]
+    path = tmp_path / "scan.ptx"
+    path.write_text(_ptx_scan_text(rows))
+    scan = read_scan(path)
+    keep = rng.random(60) < 0.5
+    keep[10:25] = False      # a long run of removed lines
+    write_scan(scan, keep, tmp_path / "out.ptx")
+    written = (tmp_path / "out.ptx").read_text().splitlines()
+    assert written[:10] == path.read_text().splitlines()[:10]
+    expected = [row if kept else " ".join(["0", "0", "0", "0.5"] + ["0"] * (len(row.split()) - 4))
+                for row, kept in zip(rows, keep)]
+    assert written[10:] == expected
+
+
 def test_a_rigid_ptx_scan_is_judged_in_its_point_lines_own_frame(tmp_path):
     full = read_scan(REAL / "pdal_no-color.ptx")          # every line a return: no copy
     whole, _ = station_points(full, full.stations[0])

@@ -17,12 +17,18 @@ def parse_rows(rows: Sequence[str], name: str, first_line: int, min_columns: int
     """(len(rows), k) float64. numpy's C parser takes the regular case (equal rows, one delimiter),
     a chunk of rows at a time (text_lines.load_table); anything else is split line by line, which
     also finds the first bad line (1-based in messages)."""
+    return parse_row_table(rows, name, first_line, min_columns)[0]
+
+
+def parse_row_table(rows: Sequence[str], name: str, first_line: int, min_columns: int = 3) -> tuple[np.ndarray, bool]:
+    """parse_rows' table, and whether every row has the table's width (none was cut to the
+    shortest row's): then every row splits (split_row) into that many fields."""
     if not len(rows):
-        return np.zeros((0, min_columns))
+        return np.zeros((0, min_columns)), True
     delimiter = "," if "," in rows[0] else None
     table = load_table(rows, delimiter, min_columns)
     if table is not None:
-        return table
+        return table, True
     fields = [_SPLIT.split(row.strip()) for row in rows]
     widths = {len(f) for f in fields}
     for offset, row_fields in enumerate(fields):
@@ -36,8 +42,8 @@ def parse_rows(rows: Sequence[str], name: str, first_line: int, min_columns: int
     if len(widths) > 1:
         # Rows of different widths (some with colour, some without): the shortest width is common.
         width = min(widths)
-        return np.array([f[:width] for f in fields], dtype=np.float64)
-    return np.array(fields, dtype=np.float64)
+        return np.array([f[:width] for f in fields], dtype=np.float64), False
+    return np.array(fields, dtype=np.float64), True
 
 
 def split_row(row: str) -> list[str]:

@@ -16,13 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from model.errors import ScanInputError
-from model.scan_io.numeric import integral_column, parse_rows, read_lines, split_row
+from model.scan_io.numeric import integral_column, parse_row_table, read_lines, split_row
 from model.scan_io.scan import Scan, Station
 from model.scan_io.table import Table
 from model.scan_io.text_lines import FileLines, source_lines, write_lines
 
 COLUMN_NAMES = ("intensity", "red", "green", "blue")
 HEADER_LINES = 10
+NO_RETURN_CHUNK = 100_000   # no-return lines per string written
 
 
 def _numbers(line: str, count: int, name: str, number: int) -> list[float]:
@@ -92,7 +93,14 @@ def read_ptx(path: Path) -> Scan:
     headers = scan_headers(lines, path.name)
     if not headers or sum(h["count"] for h in headers) == 0:
         raise ScanInputError(f"{path.name}: the file holds no points")
-    tables = [parse_rows(lines[h["first"]:h["first"] + h["count"]], path.name, h["first"]) for h in headers]
+    tables = []
+    for header in headers:
+        table, uniform = parse_row_table(lines[header["first"]:header["first"] + header["count"]], path.name,
+                                         header["first"])
+        # Where every line of the scan has the same fields, its writer's no-return lines are all
+        # alike and a run of them is written at once.
+        header["width"] = table.shape[1] if uniform else None
+        tables.append(table)
     del lines
     width = min(t.shape[1] for t in tables)
     table = tables[0] if len(tables) == 1 else np.concatenate([t[:, :width] for t in tables])
@@ -131,8 +139,24 @@ def columns_ptx(scan: Scan) -> dict[str, np.ndarray]:
 
 
 def _no_return(line: str) -> str:
-    width = len(split_row(line))
+    return _no_return_of_width(len(split_row(line)))
+
+
+def _no_return_of_width(width: int) -> str:
     return " ".join(["0", "0", "0"] + (["0.5"] if width > 3 else []) + ["0"] * max(0, width - 4))
+
+
+def _write_no_returns(handle, lines, start: int, stop: int, width: int | None) -> None:
+    """Lines start .. stop - 1 as no-returns: one string per NO_RETURN_CHUNK lines where the scan's
+    lines are all `width` fields wide (a 10M-point scan's virtual points alone are nearly all
+    no-returns: a Python call per line took 25 s), else each line's own."""
+    if width is None:
+        for k in range(start, stop):
+            handle.write(_no_return(lines[k]) + "\n")
+        return
+    line = _no_return_of_width(width) + "\n"
+    for k in range(start, stop, NO_RETURN_CHUNK):
+        handle.write(line * (min(stop, k + NO_RETURN_CHUNK) - k))
 
 
 def write_ptx(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
@@ -146,10 +170,13 @@ def write_ptx(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None 
             write_lines(handle, lines, header["line"], header["first"])
             first, count = header["first"], header["count"]
             # Runs of kept lines are copied a run at a time; each removed line becomes a no-return.
-            done = 0
-            for k in np.flatnonzero(~np.asarray(keep[offset:offset + count], dtype=bool)):
-                write_lines(handle, lines, first + done, first + k)
-                handle.write(_no_return(lines[first + k]) + "\n")
-                done = k + 1
-            write_lines(handle, lines, first + done, first + count)
+            block_keep = np.asarray(keep[offset:offset + count], dtype=bool)
+            bounds = [0, *(np.flatnonzero(np.diff(block_keep.astype(np.int8))) + 1).tolist(), count]
+            for start, stop in zip(bounds[:-1], bounds[1:]):
+                if stop <= start:
+                    continue
+                if block_keep[start]:
+                    write_lines(handle, lines, first + start, first + stop)
+                else:
+                    _write_no_returns(handle, lines, first + start, first + stop, header.get("width"))
             offset += count
