@@ -19,7 +19,7 @@ from model.projection import check_points
 from model.scan_io import e57, las, npy, pcd, ply, ptx, pts, text
 from model.scan_io.scan import Scan
 from model.scan_io.table import Table, common_name
-from model.scan_io.text_lines import lines_read_once
+from model.scan_io.text_lines import FileLines, LinesReadOnce
 
 
 @dataclass(frozen=True)
@@ -219,9 +219,18 @@ def _table(scan: Scan, keep: np.ndarray, mark: np.ndarray | None) -> Table:
 @contextmanager
 def one_read_for_writes(scan: Scan):
     """Several write_scan calls of one scan inside the block (the cleaned scan and its virtual
-    points) read a text scan's file once between them (text_lines.lines_read_once)."""
-    with lines_read_once(scan.source):
+    points) read a text scan's file at most once between them (not at all where no writer copies
+    lines: another output format); after it the scan reads its file again as before."""
+    source = scan.source if isinstance(scan.source, dict) else {}
+    origin = source.get("lines")
+    if not isinstance(origin, FileLines):
         yield
+        return
+    source["lines"] = LinesReadOnce(origin)
+    try:
+        yield
+    finally:
+        source["lines"] = origin
 
 
 def write_scan(scan: Scan, keep: np.ndarray, path: Path | str, output_format: str | None = None,

@@ -19,7 +19,7 @@ from model.errors import ScanInputError
 from model.scan_io.numeric import integral_column, parse_row_table, read_lines, split_row
 from model.scan_io.scan import Scan, Station
 from model.scan_io.table import Table
-from model.scan_io.text_lines import FileLines, source_lines, write_lines
+from model.scan_io.text_lines import FileLines, source_lines, true_runs, write_lines
 
 COLUMN_NAMES = ("intensity", "red", "green", "blue")
 HEADER_LINES = 10
@@ -170,13 +170,10 @@ def write_ptx(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None 
             write_lines(handle, lines, header["line"], header["first"])
             first, count = header["first"], header["count"]
             # Runs of kept lines are copied a run at a time; each removed line becomes a no-return.
-            block_keep = np.asarray(keep[offset:offset + count], dtype=bool)
-            bounds = [0, *(np.flatnonzero(np.diff(block_keep.astype(np.int8))) + 1).tolist(), count]
-            for start, stop in zip(bounds[:-1], bounds[1:]):
-                if stop <= start:
-                    continue
-                if block_keep[start]:
-                    write_lines(handle, lines, first + start, first + stop)
-                else:
-                    _write_no_returns(handle, lines, first + start, first + stop, header.get("width"))
+            done = 0
+            for start, stop in true_runs(np.asarray(keep[offset:offset + count], dtype=bool)):
+                _write_no_returns(handle, lines, first + done, first + start, header["width"])
+                write_lines(handle, lines, first + start, first + stop)
+                done = stop
+            _write_no_returns(handle, lines, first + done, first + count, header["width"])
             offset += count

@@ -15,7 +15,6 @@ from __future__ import annotations
 import codecs
 import io
 from collections.abc import Sequence
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -164,21 +163,6 @@ class LinesReadOnce:
         if self._lines is None:
             self._lines = self.origin.lines()
         return self._lines
-
-
-@contextmanager
-def lines_read_once(source):
-    """Within the block a text scan's writers read its file at most once (not at all where no
-    writer copies lines: another output format); after it the source reads again as before."""
-    origin = source.get("lines") if isinstance(source, dict) else None
-    if not isinstance(origin, FileLines):
-        yield
-        return
-    source["lines"] = LinesReadOnce(origin)
-    try:
-        yield
-    finally:
-        source["lines"] = origin
 
 
 def source_lines(lines) -> Sequence[str]:
