@@ -2,12 +2,13 @@
 points, as `vpr clean -o C --virtual-out V` and the service write them), with the file read once
 for both (`one_read_for_writes`) or once per output.
 
-    .venv/bin/python -m bench.two_outputs_bench [--millions 10] [--dir DIR]
+    .venv/bin/python -m bench.two_outputs_bench [--millions 10] [--run 1000] [--dir DIR]
 
 Generates bench.formats_bench's room as a PTX (one scan, a translated pose, x y z intensity), a PTS
 and an XYZ, then runs each case in its own process (its peak RSS, VmHWM, is its own, reading
 included): read_scan, then 90 % of the points written as the cleaned scan and the other 10 % (runs
-of 1,000 points) as the virtual ones. Prints a markdown table (docs/PERFORMANCE.md keeps the latest).
+of --run points, 1,000 by default; 1 is every tenth point, the writers' worst case) as the
+virtual ones. Prints a markdown table (docs/PERFORMANCE.md keeps the latest).
 """
 from __future__ import annotations
 
@@ -55,15 +56,14 @@ def generate(folder: Path, millions: float) -> dict[str, Path]:
     return files
 
 
-def run_case(case: str, path: Path) -> None:
+def run_case(case: str, path: Path, run: int) -> None:
     from model.scan_io import one_read_for_writes, read_scan, write_scan
 
     start = time.perf_counter()
     scan = read_scan(path)
     read_seconds = time.perf_counter() - start
-    # 10 % virtual in runs of 1,000 points, as ghost regions come in a scan's order (a mask of
-    # single points costs the writers per run, not per byte).
-    virtual = (np.arange(len(scan)) // 1000) % 10 == 0
+    # 10 % virtual in runs of `run` points: ghost regions come in runs of a scan's order.
+    virtual = (np.arange(len(scan)) // run) % 10 == 0
     hold = one_read_for_writes(scan) if case == "read once" else contextlib.nullcontext()
     start = time.perf_counter()
     with hold:
@@ -78,11 +78,12 @@ def main() -> None:
     parser.add_argument("--millions", type=float, default=10.0)
     parser.add_argument("--dir", type=Path, help="where to put the generated files (default: a temp dir)")
     parser.add_argument("--formats", nargs="+", choices=("ptx", "pts", "xyz"), default=["ptx", "pts", "xyz"])
+    parser.add_argument("--run", type=int, default=1000, help="points to a run of virtual ones")
     parser.add_argument("--case", choices=CASES, help=argparse.SUPPRESS)
     parser.add_argument("--file", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.case:
-        run_case(args.case, args.file)
+        run_case(args.case, args.file, args.run)
         return
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         files = generate(Path(tmp), args.millions)
@@ -92,7 +93,7 @@ def main() -> None:
             path = files[kind]
             for case in CASES:
                 output = subprocess.run([sys.executable, "-m", "bench.two_outputs_bench", "--case", case,
-                                         "--file", str(path)], check=True, capture_output=True, text=True).stdout
+                                         "--file", str(path), "--run", str(args.run)], check=True, capture_output=True, text=True).stdout
                 figures = json.loads(output.strip().splitlines()[-1])
                 print(f"| {kind.upper()} | {figures['points'] / 1e6:.1f}M | {case} | {figures['read']:.1f} | "
                       f"{figures['write']:.1f} | {figures['peak_mb']:.0f} MB |", flush=True)

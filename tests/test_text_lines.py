@@ -11,7 +11,8 @@ import model.scan_io.text_lines as text_lines
 from model.clean import station_points
 from model.errors import ScanInputError
 from model.scan_io import one_read_for_writes, read_scan, write_scan
-from model.scan_io.text_lines import TextLines, load_table, read_text_lines, true_runs, write_lines
+from model.scan_io.line_runs import BatchedWriter, true_runs
+from model.scan_io.text_lines import TextLines, load_table, read_text_lines
 from tests.test_formats_real import REAL
 
 TEXTS = ["", "a", "a\n", "a\nb", "a\r\nb\r\n", "\n\n", "x\n\ny\n", "é 1\nü 2", "  1 2 3  \n4 5 6"]
@@ -55,14 +56,34 @@ def test_runs_of_lines_are_written_as_they_are(tmp_path, chunk_bytes):
     text = "h1\nh2\r\n1 2 3\r\n4 5 6\n\n7 8 9"
     lines = TextLines.of_bytes(text.encode())
     expected = text.splitlines()
-    with open(tmp_path / "out", "w", encoding="utf-8") as handle:
-        handle.write("first\n")
+    with open(tmp_path / "out", "wb") as handle:
+        handle.write(b"first\n")
         lines.write(handle, 1, 6, chunk_bytes=chunk_bytes)
-        handle.write("last\n")
+        handle.write(b"last\n")
     assert (tmp_path / "out").read_text() == "first\n" + "".join(s + "\n" for s in expected[1:6]) + "last\n"
-    with open(tmp_path / "list", "w", encoding="utf-8") as handle:
-        write_lines(handle, expected, 1, 6)
-    assert (tmp_path / "list").read_text() == "".join(s + "\n" for s in expected[1:6])
+
+
+@pytest.mark.parametrize("chunk_bytes", [1, 7, 1 << 20])
+@pytest.mark.parametrize("held", ["TextLines", "list"])
+def test_batched_runs_pieces_and_long_runs_keep_their_order(tmp_path, chunk_bytes, held):
+    """Short runs gathered, runs over chunk_bytes copied straight, text pieces between: the file
+    is what writing each piece in turn gives, whatever the chunk."""
+    rows = [f"{k} {k + 0.5} -{k}" for k in range(40)]
+    text = "\r\n".join(rows[:20]) + "\n" + "\n".join(rows[20:])   # both breaks, no final one
+    lines = TextLines.of_bytes(text.encode()) if held == "TextLines" else text.splitlines()
+    keep = np.zeros(40, bool)
+    keep[[0, 2, 3, 9]] = True
+    keep[12:35] = True                     # one long run across the change of break
+    with open(tmp_path / "out", "wb") as handle, BatchedWriter(handle, chunk_bytes) as out:
+        out.text("head\n")
+        out.lines(lines, 5, 7)
+        out.kept_runs(lines, keep[10:], 10)
+        out.text("0 0 0\n" * 2)
+        out.kept_runs(lines, keep[:10])
+        out.kept_runs(lines, keep[:12], removed_as=b"gap\n")     # each line not kept as those bytes
+    expected = (["head"] + rows[5:7] + rows[12:35] + ["0 0 0"] * 2 + [rows[k] for k in (0, 2, 3, 9)]
+                + [rows[k] if keep[k] else "gap" for k in range(12)])
+    assert (tmp_path / "out").read_bytes() == ("\n".join(expected) + "\n").encode()
 
 
 def test_true_runs():
@@ -137,9 +158,9 @@ def _ptx_scan_text(rows: list[str]) -> str:
 def test_a_ptx_writes_each_removed_line_as_a_no_return_of_its_own_width(tmp_path, monkeypatch, mixed_widths):
     """Runs of removed lines are written as no-returns at once where the scan's lines are alike,
     line by line where their widths differ; either way each is the no-return of its line's fields."""
-    import model.scan_io.ptx as ptx
+    import model.scan_io.line_runs as line_runs
 
-    monkeypatch.setattr(ptx, "NO_RETURN_CHUNK", 3)   # runs longer than a chunk too
+    monkeypatch.setattr(line_runs, "BATCH_BYTES", 40)   # runs of either kind longer than a chunk too
     rng = np.random.default_rng(5)
     rows = [f"{x:.3f} {y:.3f} {z:.3f} 0.4" + (" 10 20 30" if mixed_widths and k % 7 == 0 else "")
             for k, (x, y, z) in enumerate(rng.normal(size=(60, 3)) + 5)]

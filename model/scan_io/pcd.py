@@ -24,7 +24,8 @@ from model.scan_io.numeric import check_record_count, parse_rows
 from model.scan_io.pose import quaternion_matrix
 from model.scan_io.scan import Scan, Station, coordinates
 from model.scan_io.table import Table, number_columns, with_virtual_field
-from model.scan_io.text_lines import nonblank_rows, rows_at, text_lines_of, true_runs, write_lines
+from model.scan_io.line_runs import BatchedWriter
+from model.scan_io.text_lines import nonblank_rows, rows_at, text_lines_of
 
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4",
           ("U", 8): "<u8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
@@ -236,8 +237,8 @@ def _write(path: Path, header: list[str], values: dict, kind: str, records: np.n
         else:
             if rows is None:
                 rows, row_keep = _ascii_rows(records), None
-            for first, stop in true_runs(np.ones(len(rows), bool) if row_keep is None else row_keep):
-                write_lines(handle, rows, first, stop)
+            with BatchedWriter(handle) as out:
+                out.kept_runs(rows, np.ones(len(rows), bool) if row_keep is None else row_keep)
 
 
 def _ascii_rows(records: np.ndarray) -> list[str]:

@@ -15,7 +15,8 @@ from model.errors import ScanInputError
 from model.scan_io.numeric import integral_column, parse_rows, read_lines
 from model.scan_io.scan import Scan
 from model.scan_io.table import Table
-from model.scan_io.text_lines import FileLines, source_lines, true_runs, write_lines
+from model.scan_io.line_runs import BatchedWriter
+from model.scan_io.text_lines import FileLines, source_lines
 
 COLUMN_NAMES = ("intensity", "red", "green", "blue")
 
@@ -77,17 +78,16 @@ def columns_pts(scan: Scan) -> dict[str, np.ndarray]:
 
 def write_pts(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
     lines, found = source_lines(scan.source["lines"]), scan.source["blocks"]
-    with open(path, "w", encoding="utf-8") as handle:
+    with open(path, "wb") as handle, BatchedWriter(handle) as out:
         first = 0
         for line, count in found:
             block_keep = np.asarray(keep[first:first + count], dtype=bool)
-            handle.write(f"{int(block_keep.sum())}\n")
+            out.text(f"{int(block_keep.sum())}\n")
             if mark is None:   # runs of kept lines copied a run at a time
-                for start, stop in true_runs(block_keep):
-                    write_lines(handle, lines, line + 1 + start, line + 1 + stop)
+                out.kept_runs(lines, block_keep, line + 1)
             else:
                 for k in np.flatnonzero(block_keep):
-                    handle.write(f"{lines[line + 1 + k]} {int(mark[first + k])}\n")
+                    out.text(f"{lines[line + 1 + k]} {int(mark[first + k])}\n")
             first += count
 
 

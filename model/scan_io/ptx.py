@@ -19,11 +19,11 @@ from model.errors import ScanInputError
 from model.scan_io.numeric import integral_column, parse_row_table, read_lines, split_row
 from model.scan_io.scan import Scan, Station
 from model.scan_io.table import Table
-from model.scan_io.text_lines import FileLines, source_lines, true_runs, write_lines
+from model.scan_io.line_runs import BatchedWriter, true_runs
+from model.scan_io.text_lines import FileLines, source_lines
 
 COLUMN_NAMES = ("intensity", "red", "green", "blue")
 HEADER_LINES = 10
-NO_RETURN_CHUNK = 100_000   # no-return lines per string written
 
 
 def _numbers(line: str, count: int, name: str, number: int) -> list[float]:
@@ -146,17 +146,11 @@ def _no_return_of_width(width: int) -> str:
     return " ".join(["0", "0", "0"] + (["0.5"] if width > 3 else []) + ["0"] * max(0, width - 4))
 
 
-def _write_no_returns(handle, lines, start: int, stop: int, width: int | None) -> None:
-    """Lines start .. stop - 1 as no-returns: one string per NO_RETURN_CHUNK lines where the scan's
-    lines are all `width` fields wide (a 10M-point scan's virtual points alone are nearly all
-    no-returns: a Python call per line took 25 s), else each line's own."""
-    if width is None:
-        for k in range(start, stop):
-            handle.write(_no_return(lines[k]) + "\n")
-        return
-    line = _no_return_of_width(width) + "\n"
-    for k in range(start, stop, NO_RETURN_CHUNK):
-        handle.write(line * (min(stop, k + NO_RETURN_CHUNK) - k))
+def _write_no_returns(out: BatchedWriter, lines, start: int, stop: int) -> None:
+    """Lines start .. stop - 1 as no-returns of each line's own width (a scan whose lines are not
+    all as wide: a Python call per line)."""
+    for k in range(start, stop):
+        out.text(_no_return(lines[k]) + "\n")
 
 
 def write_ptx(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None = None) -> None:
@@ -164,16 +158,22 @@ def write_ptx(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None 
         raise ScanInputError("--mark cannot be written in PTX (its columns are fixed: x y z intensity "
                              "[r g b]); use --output-format las or ply, or --labels-out")
     lines = source_lines(scan.source["lines"])
-    with open(path, "w", encoding="utf-8") as handle:
+    with open(path, "wb") as handle, BatchedWriter(handle) as out:
         offset = 0
         for header in scan.source["headers"]:
-            write_lines(handle, lines, header["line"], header["first"])
+            out.lines(lines, header["line"], header["first"])
             first, count = header["first"], header["count"]
-            # Runs of kept lines are copied a run at a time; each removed line becomes a no-return.
-            done = 0
-            for start, stop in true_runs(np.asarray(keep[offset:offset + count], dtype=bool)):
-                _write_no_returns(handle, lines, first + done, first + start, header["width"])
-                write_lines(handle, lines, first + start, first + stop)
-                done = stop
-            _write_no_returns(handle, lines, first + done, first + count, header["width"])
+            station_keep = np.asarray(keep[offset:offset + count], dtype=bool)
             offset += count
+            # Runs of kept lines are copied a run at a time; each removed line becomes a no-return:
+            # one repeated string where the scan's lines are all as wide (a 10M-point scan's virtual
+            # points are nearly all no-returns: a Python call per line took 25 s).
+            if header["width"] is not None:
+                out.kept_runs(lines, station_keep, first, (_no_return_of_width(header["width"]) + "\n").encode())
+                continue
+            done = 0
+            for start, stop in true_runs(station_keep):
+                _write_no_returns(out, lines, first + done, first + start)
+                out.lines(lines, first + start, first + stop)
+                done = stop
+            _write_no_returns(out, lines, first + done, first + count)

@@ -14,8 +14,8 @@ import numpy as np
 from model.errors import ScanInputError
 from model.indices import compact_indices
 from model.scan_io.scan import Scan, label_column
-from model.scan_io.text_lines import (FileLines, TextLines, load_table, read_text_lines, rows_at, source_lines,
-                                      true_runs, write_lines)
+from model.scan_io.line_runs import BatchedWriter
+from model.scan_io.text_lines import FileLines, TextLines, load_table, read_text_lines, rows_at, source_lines
 
 _SPLIT = re.compile(r"[,\s;]+")
 
@@ -107,17 +107,16 @@ def write_text(scan: Scan, keep: np.ndarray, path: Path, mark: np.ndarray | None
     header_row = scan.source.get("header_row")
     written = np.ones(len(lines), dtype=bool)   # comments, blank lines and the header stay
     written[data_rows[~np.asarray(keep, dtype=bool)]] = False
-    with open(path, "w", encoding="utf-8") as handle:
+    with open(path, "wb") as handle, BatchedWriter(handle) as out:
         if mark is None:
-            for start, stop in true_runs(written):
-                write_lines(handle, lines, start, stop)
+            out.kept_runs(lines, written)
             return
         delimiter = _delimiter(lines[int(data_rows[0])])
         suffix = {row: f"{delimiter}{int(m)}" for row, m in zip(data_rows.tolist(), mark)}
         if header_row is not None:
             suffix[header_row] = f"{delimiter}virtual"
         for i in np.flatnonzero(written).tolist():
-            handle.write(lines[i] + suffix.get(i, "") + "\n")
+            out.text(lines[i] + suffix.get(i, "") + "\n")
 
 
 def columns_text(scan: Scan) -> dict[str, np.ndarray]:

@@ -79,17 +79,13 @@ class TextLines(Sequence):
         for k in range(self._count):
             yield self[k]
 
-    def write(self, handle, start: int, stop: int, chunk_bytes: int = _VALIDATE_CHUNK) -> None:
-        """Lines start .. stop - 1 to a text file handle, each followed by \\n: their bytes as they
+    def write(self, out, start: int, stop: int, chunk_bytes: int = _VALIDATE_CHUNK) -> None:
+        """Lines start .. stop - 1 to a binary file handle, each followed by \\n: their bytes as they
         are (a \\r\\n break as \\n), at most `chunk_bytes` at a time, never decoded: a 10M-line run
         as one string, then encoded again, was 1.2 GB at once."""
         stop = min(stop, self._count)
         if stop <= start:
             return
-        text_mode = hasattr(handle, "buffer")
-        if text_mode:
-            handle.flush()   # what the text handle holds goes first
-        out = handle.buffer if text_mode else handle
         k = start
         while k < stop:
             a = self._first + k
@@ -110,6 +106,16 @@ class TextLines(Sequence):
         filled = ends > starts
         out[filled] = np.frombuffer(self._data, dtype=np.uint8)[starts[filled]]
         return out
+
+    def byte_bounds(self, starts: np.ndarray, stops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For runs of lines starts[k] .. stops[k] - 1 (stops > starts), where each run's bytes
+        begin and end (its last line's break excluded)."""
+        return self._starts[self._first + starts], self._ends[self._first + stops - 1]
+
+    def bytes_between(self, begin: int, end: int) -> bytes:
+        """The bytes begin .. end - 1 (whole lines, byte_bounds) followed by \\n, a \\r\\n break as \\n."""
+        piece = self._data[begin:end]
+        return (piece.replace(b"\r\n", b"\n") if b"\r" in piece else piece) + b"\n"
 
     def text(self, start: int = 0, stop: int | None = None) -> str:
         """Lines start .. stop - 1, each followed by \\n: one decode of their bytes."""
@@ -169,23 +175,6 @@ def source_lines(lines) -> Sequence[str]:
     """A text scan's lines as its source keeps them: read again (FileLines), read once for several
     writers (LinesReadOnce) or held."""
     return lines.lines() if isinstance(lines, (FileLines, LinesReadOnce)) else lines
-
-
-def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(start, stop) of each run of True in a boolean mask."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-
-
-def write_lines(handle, lines: Sequence[str], start: int, stop: int) -> None:
-    """Lines start .. stop - 1 of `lines` to a file handle (text, or binary: UTF-8), each followed
-    by \\n: for a writer that copies runs of lines verbatim."""
-    if isinstance(lines, TextLines):
-        lines.write(handle, start, stop)
-        return
-    for k in range(start, stop, PARSE_CHUNK_LINES):
-        text = "".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)])
-        handle.write(text if hasattr(handle, "buffer") else text.encode("utf-8"))
 
 
 def read_text_lines(path: Path, kind: str) -> Sequence[str]:
