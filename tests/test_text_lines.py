@@ -63,7 +63,7 @@ def test_runs_of_lines_are_written_as_they_are(tmp_path, chunk_bytes):
     assert (tmp_path / "out").read_text() == "first\n" + "".join(s + "\n" for s in expected[1:6]) + "last\n"
 
 
-@pytest.mark.parametrize("chunk_bytes", [1, 7, 1 << 20])
+@pytest.mark.parametrize("chunk_bytes", [1, 7, 60, 1 << 20])
 @pytest.mark.parametrize("held", ["TextLines", "list"])
 def test_batched_runs_pieces_and_long_runs_keep_their_order(tmp_path, chunk_bytes, held):
     """Short runs gathered, runs over chunk_bytes copied straight, text pieces between: the file
@@ -84,6 +84,20 @@ def test_batched_runs_pieces_and_long_runs_keep_their_order(tmp_path, chunk_byte
     expected = (["head"] + rows[5:7] + rows[12:35] + ["0 0 0"] * 2 + [rows[k] for k in (0, 2, 3, 9)]
                 + [rows[k] if keep[k] else "gap" for k in range(12)])
     assert (tmp_path / "out").read_bytes() == ("\n".join(expected) + "\n").encode()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_batched_runs_of_random_masks_are_the_lines_one_by_one(tmp_path, seed):
+    rng = np.random.default_rng(seed)
+    rows = [" ".join(str(v) for v in rng.integers(0, 10 ** int(rng.integers(1, 6)), 3)) for _ in range(300)]
+    lines = TextLines.of_bytes(("\r\n" if seed % 2 else "\n").join(rows).encode())
+    keep = rng.random(300) < rng.choice([0.1, 0.5, 0.97])
+    keep[int(rng.integers(0, 200)):][:int(rng.integers(0, 100))] = bool(seed % 3)   # a long run either way
+    removed_as = b"0 0 0\n" if seed % 3 else None
+    with open(tmp_path / "out", "wb") as handle, BatchedWriter(handle, int(rng.choice([1, 16, 200, 5000]))) as out:
+        out.kept_runs(lines, keep[40:], 40, removed_as)
+    expected = [row if kept else "0 0 0" for row, kept in zip(rows[40:], keep[40:]) if kept or removed_as]
+    assert (tmp_path / "out").read_bytes() == "".join(row + "\n" for row in expected).encode()
 
 
 def test_true_runs():

@@ -63,22 +63,41 @@ class BatchedWriter:
 
     def _runs(self, lines: Sequence[str], starts: np.ndarray, stops: np.ndarray,
               removed_as: bytes | None = None, span: tuple[int, int] = (0, 0)) -> None:
-        held = isinstance(lines, TextLines)
-        # Each run's byte bounds at once; a run is then one slice of the file's bytes.
-        begins, ends = lines.byte_bounds(starts, stops) if held and starts.size else (starts, stops)
+        if not isinstance(lines, TextLines):
+            self._listed_runs(lines, starts, stops, removed_as, span)
+            return
+        filler = removed_as or b""
+        begins, ends = lines.byte_bounds(starts, stops) if starts.size else (starts, stops)
+        gaps = starts - np.concatenate([[span[0]], stops[:-1]]).astype(starts.dtype)   # lines not kept before each
+        sizes = ends - begins + 1 + gaps * len(filler)
+        # Runs of more than a chunk are copied alone; the short ones between them are joined into
+        # strings of about a chunk (their bounds found at once, one slice a run).
+        long = np.flatnonzero(sizes >= self._chunk)
+        for a, b in zip(np.concatenate([[0], long + 1]).tolist(), np.append(long, starts.size).tolist()):
+            group = np.cumsum(sizes[a:b]) // self._chunk
+            cuts = [a, *(a + np.flatnonzero(np.diff(group)) + 1).tolist(), b]
+            for g0, g1 in zip(cuts[:-1], cuts[1:]):
+                if g1 > g0:
+                    fills = [filler * g for g in gaps[g0:g1].tolist()] if filler else None
+                    self._add(lines.joined_runs(begins[g0:g1], ends[g0:g1], fills))
+            if b < starts.size:                  # the long run after them
+                if filler:
+                    self._repeated(filler, int(gaps[b]))
+                self.flush()
+                lines.write(self._out, int(starts[b]), int(stops[b]), self._chunk)
+        if filler:
+            self._repeated(filler, span[1] - (int(stops[-1]) if stops.size else span[0]))
+
+    def _listed_runs(self, lines: Sequence[str], starts: np.ndarray, stops: np.ndarray,
+                     removed_as: bytes | None, span: tuple[int, int]) -> None:
+        """_runs for lines held as a list of strings (a file of unusual line breaks): a run at a time."""
         done = span[0]
-        for start, stop, begin, end in zip(starts.tolist(), stops.tolist(), begins.tolist(), ends.tolist()):
+        for start, stop in zip(starts.tolist(), stops.tolist()):
             if removed_as is not None:
                 self._repeated(removed_as, start - done)
             done = stop
-            if not held:
-                for k in range(start, stop, PARSE_CHUNK_LINES):
-                    self.text("".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)]))
-            elif end - begin >= self._chunk:
-                self.flush()
-                lines.write(self._out, start, stop, self._chunk)
-            else:
-                self._add(lines.bytes_between(begin, end))
+            for k in range(start, stop, PARSE_CHUNK_LINES):
+                self.text("".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)]))
         if removed_as is not None:
             self._repeated(removed_as, span[1] - done)
 

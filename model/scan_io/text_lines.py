@@ -16,6 +16,7 @@ import codecs
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain, repeat
 from pathlib import Path
 
 import numpy as np
@@ -112,10 +113,16 @@ class TextLines(Sequence):
         begin and end (its last line's break excluded)."""
         return self._starts[self._first + starts], self._ends[self._first + stops - 1]
 
-    def bytes_between(self, begin: int, end: int) -> bytes:
-        """The bytes begin .. end - 1 (whole lines, byte_bounds) followed by \\n, a \\r\\n break as \\n."""
-        piece = self._data[begin:end]
-        return (piece.replace(b"\r\n", b"\n") if b"\r" in piece else piece) + b"\n"
+    def joined_runs(self, begins: np.ndarray, ends: np.ndarray, fills: list[bytes] | None = None) -> bytes:
+        """The bytes begins[k] .. ends[k] - 1 of each run (byte_bounds), each followed by \\n, a
+        \\r\\n break as \\n, as one string; with `fills`, fills[k] goes before run k."""
+        data = self._data
+        runs = [data[a:b] for a, b in zip(begins.tolist(), ends.tolist())]
+        if fills is None:
+            block = b"\n".join(runs) + b"\n"
+        else:
+            block = b"".join(chain.from_iterable(zip(fills, runs, repeat(b"\n", len(runs)))))
+        return block.replace(b"\r\n", b"\n") if b"\r" in block else block
 
     def text(self, start: int = 0, stop: int | None = None) -> str:
         """Lines start .. stop - 1, each followed by \\n: one decode of their bytes."""
