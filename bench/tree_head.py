@@ -13,11 +13,19 @@ columns and range floor. Four judges of the validation rows:
   0.25, --mlp-steps steps) on the --refine rows;
 - `trees`: scikit-learn's HistGradientBoostingClassifier on the same rows, class weights as the
   head's loss has them;
-- `trees_dropout`: the same on the rows with the head's evidence and intensity dropout drawn once.
+- `trees_dropout`: the same on the rows with the head's evidence and intensity dropout drawn once;
+- `mlp_plain`: the `mlp` judge without either dropout (is the recipe's dropout the gap to the trees?);
+- `distilled`: an MLP as `mlp_plain`, taught the `trees` judge's probabilities of the training rows
+  instead of their labels (can a head the pipeline can afford learn what the trees found?);
+- `binned`: an MLP as `mlp_plain` whose inputs are each column's piecewise-linear encoding over
+  --bins bins at the training rows' quantiles (BinnedInputs): thresholds, which the trees split
+  on, made easy for the first layer.
 Weighted precision, recall and F1 (virtual = positive) at 0.35, at 0.5 and at each judge's best
 threshold: the head alone, before the vote and the region gate, which read its scores. `--judges`
 picks some; `--mlp-hidden`, `--tree-iterations`, `--tree-leaves` and `--tree-rate` size them;
-each judge's seconds to score a million rows (2 threads) are printed beside it. `--rows FILE`
+each judge's seconds to score a million rows (2 threads) are printed beside it, and its F1 on as
+many training rows as there are validation rows (a judge far better there overfits; one no better
+underfits). `--rows FILE`
 keeps the rows drawn (an .npz) and reads them back on the next run with the same scans.
 Needs scikit-learn (`.venv/bin/pip install scikit-learn`; not a dependency of the project).
 """
@@ -110,7 +118,44 @@ def cached_rows(bundle, args) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     return train_feats, train_target, val_feats, val_target
 
 
-JUDGES = ("shipped", "mlp", "trees", "trees_dropout")
+class BinnedInputs(torch.nn.Module):
+    """Each column x as `bins` numbers clip((x - lower_t) / width_t, 0, 1), the bins between its
+    quantiles: piecewise-linear encoding (Gorishniy, Rubachev and Babenko, "On Embeddings for
+    Numerical Features in Tabular Deep Learning", 2022). A bin of zero width (a column of few
+    values) is a step."""
+
+    def __init__(self, feats: np.ndarray, bins: int):
+        super().__init__()
+        edges = np.quantile(feats, np.linspace(0, 1, bins + 1), axis=0).T.astype(np.float32)   # (F, bins + 1)
+        self.register_buffer("lower", torch.from_numpy(edges[:, :-1].copy()))
+        self.register_buffer("width", torch.from_numpy(np.maximum(edges[:, 1:] - edges[:, :-1], 1e-6)))
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        return ((feats[:, :, None] - self.lower) / self.width).clamp(0, 1).flatten(1)
+
+
+class BinnedHead(torch.nn.Module):
+    """The head's MLP (two hidden layers, GELU) over BinnedInputs."""
+
+    def __init__(self, feats: np.ndarray, bins: int, hidden: int):
+        super().__init__()
+        self.inputs = BinnedInputs(feats, bins)
+        self.mlp = torch.nn.Sequential(torch.nn.Linear(feats.shape[1] * bins, hidden), torch.nn.GELU(),
+                                       torch.nn.Linear(hidden, hidden), torch.nn.GELU(), torch.nn.Linear(hidden, 1))
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.inputs(feats)).squeeze(-1)
+
+
+def distilled_target(trees, feats: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The rows' (label, weight) with the label replaced by the trees' probability: a soft target
+    for the MLP's cross-entropy, the class weights kept."""
+    taught = target.copy()
+    taught[:, 0] = trees.predict_proba(feats)[:, 1]
+    return taught.astype(target.dtype)
+
+
+JUDGES = ("shipped", "mlp", "trees", "trees_dropout", "mlp_plain", "distilled", "binned")
 
 
 def main() -> None:
@@ -122,6 +167,7 @@ def main() -> None:
     parser.add_argument("--points-per-scan", type=int, default=60000)
     parser.add_argument("--mlp-steps", type=int, default=36000)
     parser.add_argument("--mlp-hidden", type=int, help="the new MLP's width (default: the shipped head's)")
+    parser.add_argument("--bins", type=int, default=8, help="the binned judge's bins a column")
     parser.add_argument("--tree-iterations", type=int, default=400)
     parser.add_argument("--tree-leaves", type=int, default=63)
     parser.add_argument("--tree-rate", type=float, default=0.1)
@@ -139,38 +185,59 @@ def main() -> None:
     print(f"rows: {len(train_feats):,} training, {len(val_feats):,} validation, {train_feats.shape[1]} columns "
           f"({time.perf_counter() - started:.0f} s)", flush=True)
     results, seconds = {}, {}
+    seen_rows = np.random.default_rng(args.seed).choice(len(train_feats), min(len(val_feats), len(train_feats)),
+                                                        replace=False)
 
     def judged(name: str, score) -> None:
         prob, per_million = seconds_per_million(score, val_feats)
-        results[name] = {**scores_table(prob, val_target), "seconds_per_million_rows": per_million}
+        seen = scores_table(score(train_feats[seen_rows]), train_target[seen_rows])
+        results[name] = {**scores_table(prob, val_target), "seconds_per_million_rows": per_million,
+                         "training_rows_best_f1": seen["at"][f"{seen['best_threshold']:.2f}"]["f1"]}
         table = results[name]
         best = table["at"][f"{table['best_threshold']:.2f}"]
         print(f"{name}: best F1 {best['f1']:.4f} (P {best['precision']:.3f}, R {best['recall']:.3f}) at "
-              f"{table['best_threshold']:.2f}; {per_million:.2f} s per million rows"
+              f"{table['best_threshold']:.2f} (training rows {results[name]['training_rows_best_f1']:.4f}); "
+              f"{per_million:.2f} s per million rows"
               + (f"; trained in {seconds[name]:.0f} s" if name in seconds else ""), flush=True)
 
     if "shipped" in args.judges:
         judged("shipped", lambda feats: mlp_scores(shipped, feats))
-    if "mlp" in args.judges:
-        t0 = time.perf_counter()
+
+    def new_mlp(target: np.ndarray, dropout: bool, binned: bool = False) -> torch.nn.Module:
         hidden = args.mlp_hidden or shipped.hidden
         head = RefinementHead(train_feats.shape[1], hidden=hidden, mirror=shipped.mirror,
                               activation=shipped.activation, intensity=True, min_range_m=shipped.min_range_m)
-        head = fit_head(torch.from_numpy(train_feats), torch.from_numpy(train_target), hidden, args.mlp_steps,
-                        np.random.default_rng(args.seed), log=lambda _: None, head=head, evidence_dropout=0.5,
-                        evidence_columns=network_columns(train_feats.shape[1], shipped.mirror, True),
-                        intensity_dropout=0.25, intensity_columns=intensity_columns(shipped.mirror))
-        seconds["mlp"] = time.perf_counter() - t0
-        judged("mlp", lambda feats: mlp_scores(head, feats))
+        if binned:
+            quantile_rows = np.random.default_rng(args.seed).choice(len(train_feats), 200_000)
+            head = BinnedHead(train_feats[quantile_rows], args.bins, hidden)
+        recipe = dict(evidence_dropout=0.5, evidence_columns=network_columns(train_feats.shape[1], shipped.mirror, True),
+                      intensity_dropout=0.25, intensity_columns=intensity_columns(shipped.mirror)) if dropout else {}
+        return fit_head(torch.from_numpy(train_feats), torch.from_numpy(target), hidden, args.mlp_steps,
+                        np.random.default_rng(args.seed), log=lambda _: None, head=head, **recipe)
+
+    for name, dropout in (("mlp", True), ("mlp_plain", False), ("binned", False)):
+        if name in args.judges:
+            t0 = time.perf_counter()
+            head = new_mlp(train_target, dropout, binned=name == "binned")
+            seconds[name] = time.perf_counter() - t0
+            judged(name, lambda feats, head=head: mlp_scores(head, feats))
+
+    fitted = {}
     for name in ("trees", "trees_dropout"):
-        if name not in args.judges:
+        if name not in args.judges and not (name == "trees" and "distilled" in args.judges):
             continue
         t0 = time.perf_counter()
         feats = train_feats if name == "trees" else dropout_rows(train_feats, shipped.mirror, args.seed)
-        trees = fit_trees(feats, train_target, args.tree_iterations, args.tree_leaves, args.tree_rate, args.seed)
+        fitted[name] = fit_trees(feats, train_target, args.tree_iterations, args.tree_leaves, args.tree_rate, args.seed)
         seconds[name] = time.perf_counter() - t0
-        judged(name, lambda rows: trees.predict_proba(rows)[:, 1])
-
+        if name in args.judges:
+            judged(name, lambda rows, trees=fitted[name]: trees.predict_proba(rows)[:, 1])
+    if "distilled" in args.judges:
+        t0 = time.perf_counter()
+        taught = distilled_target(fitted["trees"], train_feats, train_target)
+        head = new_mlp(taught, dropout=False)
+        seconds["distilled"] = time.perf_counter() - t0
+        judged("distilled", lambda feats: mlp_scores(head, feats))
     print("\n| judge | F1 (P, R) at 0.35 | at 0.5 | best F1 (threshold) |")
     print("|---|---|---|---|")
     for name, table in results.items():

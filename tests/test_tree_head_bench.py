@@ -22,3 +22,37 @@ def test_the_best_threshold_is_the_one_with_the_best_f1():
     assert table["best_threshold"] == 0.30          # the one threshold with both ghosts and no real row
     assert table["at"]["0.30"]["f1"] == 1.0 and table["at"]["0.25"]["precision"] == 2 / 3
     assert table["at"]["0.50"]["recall"] == 0.5
+
+
+class _FixedTrees:
+    """Stands in for a fitted classifier: a fixed probability per row."""
+
+    def __init__(self, prob):
+        self.prob = np.asarray(prob)
+
+    def predict_proba(self, feats):
+        assert len(feats) == len(self.prob)
+        return np.stack([1 - self.prob, self.prob], axis=1)
+
+
+def test_the_distilled_target_is_the_trees_probability_with_the_rows_weights():
+    from bench.tree_head import distilled_target
+
+    target = np.array([[1, 1.0], [0, 10.0], [1, 2.0]], dtype=np.float32)
+    taught = distilled_target(_FixedTrees([0.8, 0.1, 0.4]), np.zeros((3, 5), np.float32), target)
+    assert taught.dtype == np.float32
+    assert np.allclose(taught[:, 0], [0.8, 0.1, 0.4]) and np.array_equal(taught[:, 1], target[:, 1])
+    assert np.array_equal(target[:, 0], [1, 0, 1])          # the rows' own labels are left alone
+
+
+def test_binned_inputs_encode_each_column_piecewise_linearly_between_its_quantiles():
+    import torch
+
+    from bench.tree_head import BinnedInputs
+
+    rows = np.column_stack([np.linspace(0, 1, 101), (np.arange(101) >= 50).astype(float)]).astype(np.float32)
+    encode = BinnedInputs(rows, bins=2)   # column 0: bins 0-0.5 and 0.5-1; column 1: 0-1, then a step at 1
+    out = encode(torch.tensor([[0.25, 0.0], [0.75, 1.0], [-3.0, 1.0]])).numpy()
+    assert out.shape == (3, 4)
+    assert np.allclose(out[:, :2], [[0.5, 0.0], [1.0, 0.5], [0.0, 0.0]])   # clipped below the first bin
+    assert np.allclose(out[:, 2:], [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])   # nothing lies past the step
