@@ -152,7 +152,7 @@ def distilled_target(trees, feats: np.ndarray, target: np.ndarray) -> np.ndarray
     for the MLP's cross-entropy, the class weights kept."""
     taught = target.copy()
     taught[:, 0] = trees.predict_proba(feats)[:, 1]
-    return taught.astype(target.dtype)
+    return taught
 
 
 JUDGES = ("shipped", "mlp", "trees", "trees_dropout", "mlp_plain", "distilled", "binned")
@@ -205,11 +205,12 @@ def main() -> None:
 
     def new_mlp(target: np.ndarray, dropout: bool, binned: bool = False) -> torch.nn.Module:
         hidden = args.mlp_hidden or shipped.hidden
-        head = RefinementHead(train_feats.shape[1], hidden=hidden, mirror=shipped.mirror,
-                              activation=shipped.activation, intensity=True, min_range_m=shipped.min_range_m)
         if binned:
             quantile_rows = np.random.default_rng(args.seed).choice(len(train_feats), 200_000)
             head = BinnedHead(train_feats[quantile_rows], args.bins, hidden)
+        else:
+            head = RefinementHead(train_feats.shape[1], hidden=hidden, mirror=shipped.mirror, activation=shipped.activation,
+                                  intensity=True, min_range_m=shipped.min_range_m)
         recipe = dict(evidence_dropout=0.5, evidence_columns=network_columns(train_feats.shape[1], shipped.mirror, True),
                       intensity_dropout=0.25, intensity_columns=intensity_columns(shipped.mirror)) if dropout else {}
         return fit_head(torch.from_numpy(train_feats), torch.from_numpy(target), hidden, args.mlp_steps,

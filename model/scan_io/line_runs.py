@@ -63,12 +63,20 @@ class BatchedWriter:
 
     def _runs(self, lines: Sequence[str], starts: np.ndarray, stops: np.ndarray,
               removed_as: bytes | None = None, span: tuple[int, int] = (0, 0)) -> None:
-        if not isinstance(lines, TextLines):
-            self._listed_runs(lines, starts, stops, removed_as, span)
-            return
         filler = removed_as or b""
+        # The lines not kept before each run, and after the last one within the span.
+        gaps = starts - np.concatenate([[span[0]], stops[:-1]]).astype(starts.dtype)
+        tail = span[1] - (int(stops[-1]) if stops.size else span[0])
+        if isinstance(lines, TextLines):
+            self._held_runs(lines, starts, stops, gaps, filler)
+        else:
+            self._listed_runs(lines, starts, stops, gaps, filler)
+        if filler:
+            self._repeated(filler, tail)
+
+    def _held_runs(self, lines: TextLines, starts: np.ndarray, stops: np.ndarray, gaps: np.ndarray,
+                   filler: bytes) -> None:
         begins, ends = lines.byte_bounds(starts, stops) if starts.size else (starts, stops)
-        gaps = starts - np.concatenate([[span[0]], stops[:-1]]).astype(starts.dtype)   # lines not kept before each
         sizes = ends - begins + 1 + gaps * len(filler)
         # Runs of more than a chunk are copied alone; the short ones between them are joined into
         # strings of about a chunk (their bounds found at once, one slice a run).
@@ -85,21 +93,15 @@ class BatchedWriter:
                     self._repeated(filler, int(gaps[b]))
                 self.flush()
                 lines.write(self._out, int(starts[b]), int(stops[b]), self._chunk)
-        if filler:
-            self._repeated(filler, span[1] - (int(stops[-1]) if stops.size else span[0]))
 
-    def _listed_runs(self, lines: Sequence[str], starts: np.ndarray, stops: np.ndarray,
-                     removed_as: bytes | None, span: tuple[int, int]) -> None:
-        """_runs for lines held as a list of strings (a file of unusual line breaks): a run at a time."""
-        done = span[0]
-        for start, stop in zip(starts.tolist(), stops.tolist()):
-            if removed_as is not None:
-                self._repeated(removed_as, start - done)
-            done = stop
+    def _listed_runs(self, lines: Sequence[str], starts: np.ndarray, stops: np.ndarray, gaps: np.ndarray,
+                     filler: bytes) -> None:
+        """Lines held as a list of strings (a file of unusual line breaks): a run at a time."""
+        for start, stop, gap in zip(starts.tolist(), stops.tolist(), gaps.tolist()):
+            if filler:
+                self._repeated(filler, gap)
             for k in range(start, stop, PARSE_CHUNK_LINES):
                 self.text("".join(line + "\n" for line in lines[k:min(stop, k + PARSE_CHUNK_LINES)]))
-        if removed_as is not None:
-            self._repeated(removed_as, span[1] - done)
 
     def _repeated(self, piece: bytes, times: int) -> None:
         per_write = max(1, self._chunk // max(1, len(piece)))
