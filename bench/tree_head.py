@@ -26,7 +26,9 @@ picks some; `--mlp-hidden`, `--tree-iterations`, `--tree-leaves` and `--tree-rat
 each judge's seconds to score a million rows (2 threads) are printed beside it, and its F1 on as
 many training rows as there are validation rows (a judge far better there overfits; one no better
 underfits). `--rows FILE`
-keeps the rows drawn (an .npz) and reads them back on the next run with the same scans.
+keeps the rows drawn (an .npz) and reads them back on the next run with the same scans;
+`--train-rows N` trains every judge on N of the training rows drawn at random (the trees copy
+their inputs as float64: 25M rows of 88 columns would not fit in 24 GB beside the rows).
 Needs scikit-learn (`.venv/bin/pip install scikit-learn`; not a dependency of the project).
 """
 from __future__ import annotations
@@ -158,6 +160,15 @@ def distilled_target(trees, feats: np.ndarray, target: np.ndarray) -> np.ndarray
 JUDGES = ("shipped", "mlp", "trees", "trees_dropout", "mlp_plain", "distilled", "binned")
 
 
+def training_subset(feats: np.ndarray, target: np.ndarray, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """`count` of the rows, drawn at random without repeats (all of them when there are fewer), each
+    feature row with its own (label, weight), in their original order."""
+    if count >= len(feats):
+        return feats, target
+    kept = np.sort(np.random.default_rng(seed).choice(len(feats), count, replace=False))
+    return feats[kept], target[kept]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("model", type=Path)
@@ -173,6 +184,7 @@ def main() -> None:
     parser.add_argument("--tree-rate", type=float, default=0.1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rows", type=Path, help="an .npz that keeps the drawn rows between runs")
+    parser.add_argument("--train-rows", type=int, help="train on this many of the training rows, drawn at random")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     set_cpu_threads()
@@ -182,6 +194,8 @@ def main() -> None:
         parser.error(f"{args.model} has no intensity head")
     started = time.perf_counter()
     train_feats, train_target, val_feats, val_target = cached_rows(bundle, args)
+    if args.train_rows is not None:
+        train_feats, train_target = training_subset(train_feats, train_target, args.train_rows, args.seed)
     print(f"rows: {len(train_feats):,} training, {len(val_feats):,} validation, {train_feats.shape[1]} columns "
           f"({time.perf_counter() - started:.0f} s)", flush=True)
     results, seconds = {}, {}
@@ -213,6 +227,7 @@ def main() -> None:
                                   intensity=True, min_range_m=shipped.min_range_m)
         recipe = dict(evidence_dropout=0.5, evidence_columns=network_columns(train_feats.shape[1], shipped.mirror, True),
                       intensity_dropout=0.25, intensity_columns=intensity_columns(shipped.mirror)) if dropout else {}
+        torch.manual_seed(args.seed)   # the initial weights, so that a rerun gives the same judge
         return fit_head(torch.from_numpy(train_feats), torch.from_numpy(target), hidden, args.mlp_steps,
                         np.random.default_rng(args.seed), log=lambda _: None, head=head, **recipe)
 

@@ -14,6 +14,8 @@ import argparse
 import time
 from pathlib import Path
 
+import torch
+
 from cli.inputs import labelled_files
 from model.checkpoint import load_bundle, require_one_head_set, save_bundle
 from model.clean import set_cpu_threads
@@ -66,6 +68,7 @@ def main() -> None:
                             **({} if args.seed is None else {"seed": args.seed})})
     refine, val_paths = labelled_files(args.refine), labelled_files(args.val)
     loader = SampleLoader(base.pipeline, base.network.config.path_levels, None)
+    torch.manual_seed(config.seed)   # the head's initial weights: a rerun of one command gives the same head
     head = train_refinement(base.network.eval(), refine, base.pipeline, config, print, loader,
                             intensity=args.intensity)
     # What either kind of head records about its training (the two branches add their own keys).

@@ -56,3 +56,17 @@ def test_binned_inputs_encode_each_column_piecewise_linearly_between_its_quantil
     assert out.shape == (3, 4)
     assert np.allclose(out[:, :2], [[0.5, 0.0], [1.0, 0.5], [0.0, 0.0]])   # clipped below the first bin
     assert np.allclose(out[:, 2:], [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])   # nothing lies past the step
+
+
+def test_the_training_subset_keeps_each_row_with_its_target():
+    from bench.tree_head import training_subset
+
+    feats = np.arange(40, dtype=np.float32).reshape(20, 2)
+    target = np.stack([np.arange(20) % 2, np.arange(20) * 10.0], axis=1)
+    sub_feats, sub_target = training_subset(feats, target, 7, seed=3)
+    assert sub_feats.shape == (7, 2) and sub_target.shape == (7, 2)
+    rows = (sub_feats[:, 0] // 2).astype(int)
+    assert len(set(rows)) == 7 and np.all(np.diff(rows) > 0)        # no repeats, original order
+    assert np.array_equal(sub_target[:, 1], rows * 10.0)              # each row's own weight
+    all_feats, _ = training_subset(feats, target, 50, seed=3)
+    assert all_feats is feats
