@@ -27,6 +27,8 @@ each judge's seconds to score a million rows (2 threads) are printed beside it, 
 many training rows as there are validation rows (a judge far better there overfits; one no better
 underfits). `--rows FILE`
 keeps the rows drawn (an .npz) and reads them back on the next run with the same scans;
+`--shuffled-groups` prints the shipped head's F1 with each group of its columns (the network's
+evidence, the intensity, the rest) taken from other validation rows: what each group is worth to it;
 `--train-rows N` trains every judge on N of the training rows drawn at random (the trees copy
 their inputs as float64: 25M rows of 88 columns would not fit in 24 GB beside the rows).
 Needs scikit-learn (`.venv/bin/pip install scikit-learn`; not a dependency of the project).
@@ -169,6 +171,28 @@ def training_subset(feats: np.ndarray, target: np.ndarray, count: int, seed: int
     return feats[kept], target[kept]
 
 
+def column_groups(columns: int, mirror: int) -> dict[str, np.ndarray]:
+    """The intensity head's columns by where they come from: the network's evidence, the scan's
+    intensity, and the rest (the point's own geometry and the mirror lookups)."""
+    network, intensity = network_columns(columns, mirror, True), intensity_columns(mirror)
+    rest = np.setdiff1d(np.arange(columns), np.concatenate([network, intensity]))
+    return {"network": network, "intensity": intensity, "geometry_and_mirror": rest}
+
+
+def shuffled_group_f1(score, feats: np.ndarray, target: np.ndarray, groups: dict[str, np.ndarray],
+                      seed: int) -> dict[str, float]:
+    """Best weighted F1 of `score` with each group's columns taken from other rows (one shuffle
+    of the rows a group): what the judge loses without that group's information, the other columns
+    as they were."""
+    rng, lost = np.random.default_rng(seed), {}
+    for name, cols in groups.items():
+        shuffled = feats.copy()
+        shuffled[:, cols] = feats[rng.permutation(len(feats))][:, cols]
+        table = scores_table(score(shuffled), target)
+        lost[name] = table["at"][f"{table['best_threshold']:.2f}"]["f1"]
+    return lost
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("model", type=Path)
@@ -185,6 +209,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rows", type=Path, help="an .npz that keeps the drawn rows between runs")
     parser.add_argument("--train-rows", type=int, help="train on this many of the training rows, drawn at random")
+    parser.add_argument("--shuffled-groups", action="store_true",
+                        help="the shipped head's F1 with each column group (network, intensity, the rest) shuffled")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     set_cpu_threads()
@@ -198,7 +224,7 @@ def main() -> None:
         train_feats, train_target = training_subset(train_feats, train_target, args.train_rows, args.seed)
     print(f"rows: {len(train_feats):,} training, {len(val_feats):,} validation, {train_feats.shape[1]} columns "
           f"({time.perf_counter() - started:.0f} s)", flush=True)
-    results, seconds = {}, {}
+    results, seconds, shuffled = {}, {}, {}
     seen_rows = np.random.default_rng(args.seed).choice(len(train_feats), min(len(val_feats), len(train_feats)),
                                                         replace=False)
 
@@ -216,6 +242,11 @@ def main() -> None:
 
     if "shipped" in args.judges:
         judged("shipped", lambda feats: mlp_scores(shipped, feats))
+    if args.shuffled_groups:
+        groups = column_groups(val_feats.shape[1], shipped.mirror)
+        shuffled = shuffled_group_f1(lambda feats: mlp_scores(shipped, feats), val_feats, val_target, groups, args.seed)
+        print("shipped, best F1 with one column group shuffled across the validation rows: " + ", ".join(
+            f"{name} ({len(groups[name])} columns) {f1:.4f}" for name, f1 in shuffled.items()), flush=True)
 
     def new_mlp(target: np.ndarray, dropout: bool, binned: bool = False) -> torch.nn.Module:
         hidden = args.mlp_hidden or shipped.hidden
@@ -265,6 +296,7 @@ def main() -> None:
     if args.json:
         args.json.write_text(json.dumps({"arguments": {k: str(v) for k, v in vars(args).items()},
                                          "results": results, "seconds": seconds,
+                                         "shipped_with_a_group_shuffled": shuffled,
                                          "rows": {"train": len(train_feats), "val": len(val_feats)}}, indent=1))
 
 

@@ -70,3 +70,26 @@ def test_the_training_subset_keeps_each_row_with_its_target():
     assert np.array_equal(sub_target[:, 1], rows * 10.0)              # each row's own weight
     all_feats, _ = training_subset(feats, target, 50, seed=3)
     assert all_feats is feats
+
+
+def test_shuffling_a_group_costs_only_what_the_judge_reads_from_it():
+    from bench.tree_head import shuffled_group_f1
+
+    rng = np.random.default_rng(0)
+    labels = rng.random(2000) < 0.3
+    feats = np.stack([labels.astype(np.float32), rng.random(2000).astype(np.float32)], axis=1)
+    target = np.stack([labels, np.ones(2000)], axis=1)
+    lost = shuffled_group_f1(lambda rows: rows[:, 0], feats, target,
+                             {"read": np.array([0]), "ignored": np.array([1])}, seed=1)
+    assert lost["ignored"] == 1.0                  # the judge never looks at column 1
+    assert lost["read"] < 0.6                      # without column 0 it is guessing
+    assert np.array_equal(feats[:, 0], labels)     # the rows given are left as they were
+
+
+def test_the_column_groups_cover_every_column_once():
+    from bench.tree_head import column_groups
+
+    groups = column_groups(88, 3)
+    every = np.concatenate(list(groups.values()))
+    assert sorted(every.tolist()) == list(range(88))
+    assert len(groups["intensity"]) > 0 and len(groups["network"]) > 0
