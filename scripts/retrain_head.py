@@ -45,7 +45,7 @@ def main() -> None:
                         help="the floor (m) under the range column the head is trained and run with "
                              "(TrainConfig.refine_min_range_m; 0: none)")
     parser.add_argument("--seed", type=int, default=None,
-                        help="the seed of the head's row draw and batches (default: the network's training seed, "
+                        help="the seed of the head's row draw, batches and initial weights (default: the network's training seed, "
                              "as every shipped head); another seed measures how far one head run spreads")
     parser.add_argument("--intensity", action="store_true",
                         help="train the model's refinement head for scans with intensity instead, keep the rest "
