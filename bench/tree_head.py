@@ -76,6 +76,11 @@ def scores_table(prob: np.ndarray, target: np.ndarray) -> dict:
     return {"at": table, "best_threshold": float(best)}
 
 
+def best_point(table: dict) -> dict:
+    """scores_table's P / R / F1 at its best threshold."""
+    return table["at"][f"{table['best_threshold']:.2f}"]
+
+
 def mlp_scores(head: torch.nn.Module, feats: np.ndarray) -> np.ndarray:
     with torch.no_grad():
         return torch.sigmoid(head(torch.from_numpy(feats))).numpy()
@@ -187,9 +192,8 @@ def shuffled_group_f1(score, feats: np.ndarray, target: np.ndarray, groups: dict
     rng, lost = np.random.default_rng(seed), {}
     for name, cols in groups.items():
         shuffled = feats.copy()
-        shuffled[:, cols] = feats[rng.permutation(len(feats))][:, cols]
-        table = scores_table(score(shuffled), target)
-        lost[name] = table["at"][f"{table['best_threshold']:.2f}"]["f1"]
+        shuffled[:, cols] = feats[rng.permutation(len(feats))[:, None], cols]   # only the group's columns gathered
+        lost[name] = best_point(scores_table(score(shuffled), target))["f1"]
     return lost
 
 
@@ -232,9 +236,9 @@ def main() -> None:
         prob, per_million = seconds_per_million(score, val_feats)
         seen = scores_table(score(train_feats[seen_rows]), train_target[seen_rows])
         results[name] = {**scores_table(prob, val_target), "seconds_per_million_rows": per_million,
-                         "training_rows_best_f1": seen["at"][f"{seen['best_threshold']:.2f}"]["f1"]}
+                         "training_rows_best_f1": best_point(seen)["f1"]}
         table = results[name]
-        best = table["at"][f"{table['best_threshold']:.2f}"]
+        best = best_point(table)
         print(f"{name}: best F1 {best['f1']:.4f} (P {best['precision']:.3f}, R {best['recall']:.3f}) at "
               f"{table['best_threshold']:.2f} (training rows {results[name]['training_rows_best_f1']:.4f}); "
               f"{per_million:.2f} s per million rows"
