@@ -22,7 +22,8 @@ columns say what each group is worth: the pooled F1 were its errors set right an
 Then, where the point stage and the network disagree, who is right, by the network's cell
 probability (bins of 0.05): and the pooled F1 were the network's verdict to overrule the point
 stage above and below a probability (a rule that needs no training; chosen on one set, it must be
-checked on others).
+checked on others); and the same were the refinement head's own score to overrule the vote and
+the gate after it.
 """
 from __future__ import annotations
 
@@ -68,8 +69,10 @@ def error_groups(labels: np.ndarray, removed: np.ndarray, network: np.ndarray,
 
 
 def empty_row() -> dict:
+    # [bin, label, removed]: the final decisions by the network's probability, and by the head's score.
     row = {"points": 0, "virtual": 0, "tp": 0, "fp": 0, "fn": 0, "fixed": 0,
-           "by_network_prob": np.zeros((PROB_BINS, 2, 2), dtype=np.int64)}   # [bin, label, removed]
+           "by_network_prob": np.zeros((PROB_BINS, 2, 2), dtype=np.int64),
+           "by_head_score": np.zeros((PROB_BINS, 2, 2), dtype=np.int64)}
     row.update({f"{group} {kind}": 0 for group in GROUPS + POINT_STEPS for kind in ("fp", "fn")})
     return row
 
@@ -78,14 +81,22 @@ def prob_bins(prob: np.ndarray) -> np.ndarray:
     return np.clip((np.asarray(prob) * PROB_BINS).astype(np.int64), 0, PROB_BINS - 1)
 
 
+def decision_table(score: np.ndarray, labels: np.ndarray, removed: np.ndarray) -> np.ndarray:
+    """(PROB_BINS, 2, 2) counts of the points by [bin of `score`, label, removed]."""
+    flat = (prob_bins(score) * 2 + labels) * 2 + removed
+    return np.bincount(flat, minlength=PROB_BINS * 4).reshape(PROB_BINS, 2, 2)
+
+
 def add_scan(row: dict, labels: np.ndarray, removed: np.ndarray, network: np.ndarray, ceiling: np.ndarray,
              network_prob: np.ndarray | None = None, head: np.ndarray | None = None,
-             voted: np.ndarray | None = None) -> None:
+             voted: np.ndarray | None = None, head_score: np.ndarray | None = None) -> None:
     """Adds one scan's counts to `row`; `network_prob` (the network's cell probability of each
-    point) fills row["by_network_prob"]; `head` and `voted` (verdicts) the POINT_STEPS counts."""
+    point) fills row["by_network_prob"], `head_score` (the refinement head's) row["by_head_score"];
+    `head` and `voted` (verdicts) the POINT_STEPS counts."""
     if network_prob is not None:
-        flat = (prob_bins(network_prob) * 2 + labels) * 2 + removed
-        row["by_network_prob"] += np.bincount(flat, minlength=PROB_BINS * 4).reshape(PROB_BINS, 2, 2)
+        row["by_network_prob"] += decision_table(network_prob, labels, removed)
+    if head_score is not None:
+        row["by_head_score"] += decision_table(head_score, labels, removed)
     groups = error_groups(labels, removed, network, ceiling, head, voted)
     row["points"] += labels.size
     row["virtual"] += int(labels.sum())
@@ -100,9 +111,10 @@ def add_scan(row: dict, labels: np.ndarray, removed: np.ndarray, network: np.nda
 
 
 def overruled_counts(by_prob: np.ndarray, low: float, high: float) -> tuple[int, int, int, int]:
-    """(tp, fp, fn, points) were every point whose network probability is below `low` kept and
-    every one at `high` or above removed (bins whose lower edge is at `high` or whose upper edge
-    is at `low`), the point stage deciding the rest; from a by_network_prob table."""
+    """(tp, fp, fn, points) were every point whose score (the table's: the network's probability,
+    or the head's score) is below `low` kept and every one at `high` or above removed (bins whose
+    lower edge is at `high` or whose upper edge is at `low`), the final decision standing for the
+    rest; from a decision_table."""
     edges = np.arange(PROB_BINS) / PROB_BINS
     removed = by_prob.copy()
     for b in np.flatnonzero(edges >= high - 1e-9):
@@ -114,11 +126,22 @@ def overruled_counts(by_prob: np.ndarray, low: float, high: float) -> tuple[int,
     return int(removed[:, 1, 1].sum()), int(removed[:, 0, 1].sum()), int(removed[:, 1, 0].sum()), int(removed.sum())
 
 
-def summary(row: dict) -> dict:
-    """The row's metrics, and for each group the metrics were its errors set right."""
+def network_alone(by_prob: np.ndarray, cell_threshold: float) -> dict:
+    """The network's own metrics (its cells unprojected by the nearest sampled range) at
+    `cell_threshold`, from a by_network_prob table: exact where the threshold is a bin edge."""
+    first = int(round(cell_threshold * PROB_BINS))
+    tp, fp = int(by_prob[first:, 1].sum()), int(by_prob[first:, 0].sum())
+    return metrics_from_counts(tp, fp, int(by_prob[:first, 1].sum()), int(by_prob.sum()))
+
+
+def summary(row: dict, cell_threshold: float = 0.5) -> dict:
+    """The row's metrics, the network's alone, and for each group the metrics were its errors
+    set right."""
     out = dict(row)
     by_prob = out.pop("by_network_prob")
     out["by_network_prob"] = by_prob.tolist()
+    out["by_head_score"] = out["by_head_score"].tolist()
+    out["network alone"] = network_alone(by_prob, cell_threshold)
     out["metrics"] = metrics_from_counts(row["tp"], row["fp"], row["fn"], row["points"])
     for group in GROUPS + POINT_STEPS:
         fp, fn = row[f"{group} fp"], row[f"{group} fn"]
@@ -140,8 +163,16 @@ def tally(paths: list[Path], bundle, cell_threshold: float) -> dict:
         for name in (kind, "pooled"):
             add_scan(rows.setdefault(name, empty_row()), labels, scores["model"] >= threshold,
                      scores["nearest_sampled"] >= cell_threshold, scores["ceiling_nearest_sampled"] >= 0.5,
-                     scores["nearest_sampled"], scores["refined"] >= threshold, scores["voted"] >= threshold)
-    return {name: summary(row) for name, row in rows.items()}
+                     scores["nearest_sampled"], scores["refined"] >= threshold, scores["voted"] >= threshold,
+                     scores["refined"])
+    return {name: summary(row, cell_threshold) for name, row in rows.items()}
+
+
+def judged(metrics: dict) -> str:
+    """F1 (P), or for a set with no ghost the share of its points removed."""
+    if metrics["virtual"] == 0:
+        return f"{100 * metrics['real_removed_share']:.3f} % removed"
+    return f"{metrics['f1']:.3f} ({metrics['precision']:.3f})"
 
 
 def main() -> None:
@@ -156,15 +187,15 @@ def main() -> None:
     bundle = load_bundle(args.model)
     result = tally(scan_files(args.inputs), bundle, args.cell_threshold)
     print(f"{bundle.name}, threshold {bundle.pipeline.threshold:g}, network cells at {args.cell_threshold:g}")
-    print("| set | F1 (P) | real removed: map / network / point stage | ghosts kept: map / network / point stage "
+    print("| set | F1 (P) | the network alone: F1 (P) | real removed: map / network / point stage | ghosts kept: map / network / point stage "
           "| network cells set right | F1 were the map's / network's / point stage's errors set right |")
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for name, row in sorted(result.items(), key=lambda item: item[0] == "pooled"):
         m = row["metrics"]
         fp = " / ".join(f"{row[f'{g} fp']:,}" for g in GROUPS)
         fn = " / ".join(f"{row[f'{g} fn']:,}" for g in GROUPS)
         f1 = " / ".join(f"{row[f'f1 without {g} errors']:.3f}" for g in GROUPS)
-        print(f"| {name} | {m['f1']:.3f} ({m['precision']:.3f}) | {fp} | {fn} | {row['fixed']:,} | {f1} |")
+        print(f"| {name} | {judged(m)} | {judged(row['network alone'])} | {fp} | {fn} | {row['fixed']:,} | {f1} |")
     by_prob = np.array(result["pooled"]["by_network_prob"])
     print("\npooled, where the final decision and the network's cell (at its threshold) disagree:")
     print("| network probability | final right | final wrong |")
@@ -176,17 +207,20 @@ def main() -> None:
         disagree_right = counts[int(not network_says), int(not network_says)]
         disagree_wrong = counts[int(network_says), int(not network_says)]
         print(f"| {lo:.2f}-{lo + 1 / PROB_BINS:.2f} | {disagree_right:,} | {disagree_wrong:,} |")
-    print("\npooled F1 (P) were the network's verdict to overrule the point stage below LOW and from HIGH up:")
-    for low in (0.0, 0.05, 0.1, 0.2):
-        cells = []
-        for high in (0.8, 0.9, 0.95, 1.0):
-            m = metrics_from_counts(*overruled_counts(by_prob, low, high))
-            cells.append(f"high {high:.2f}: {m['f1']:.4f} ({m['precision']:.4f})")
-        print(f"low {low:.2f}: " + ", ".join(cells))
+    for who, table in (("the network's verdict to overrule the point stage", by_prob),
+                       ("the head's own score to overrule the vote and the gate",
+                        np.array(result["pooled"]["by_head_score"]))):
+        print(f"\npooled F1 (P) were {who} below LOW and from HIGH up:")
+        for low in (0.0, 0.05, 0.1, 0.2):
+            cells = []
+            for high in (0.8, 0.9, 0.95, 1.0):
+                m = metrics_from_counts(*overruled_counts(table, low, high))
+                cells.append(f"high {high:.2f}: {m['f1']:.4f} ({m['precision']:.4f})")
+            print(f"low {low:.2f}: " + ", ".join(cells))
     print("\nthe point stage's errors by the step that made them (real removed / ghosts kept; F1 were they set right):")
     for name, row in sorted(result.items(), key=lambda item: item[0] == "pooled"):
-        steps = ", ".join(f"{step} {row[f'{step} fp']:,} / {row[f'{step} fn']:,} ({row[f'f1 without {step} errors']:.3f})"
-                          for step in POINT_STEPS)
+        worth = {step: "-" if row["virtual"] == 0 else f"{row[f'f1 without {step} errors']:.3f}" for step in POINT_STEPS}
+        steps = ", ".join(f"{step} {row[f'{step} fp']:,} / {row[f'{step} fn']:,} ({worth[step]})" for step in POINT_STEPS)
         print(f"{name}: {steps}")
     if args.json:
         args.json.write_text(json.dumps({"model": bundle.name, "cell_threshold": args.cell_threshold,

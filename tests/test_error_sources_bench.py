@@ -66,3 +66,24 @@ def test_the_point_stages_errors_go_to_the_step_that_made_them():
     assert np.flatnonzero(groups["vote"]).tolist() == [3]      # the head right, the vote not
     assert np.flatnonzero(groups["gate"]).tolist() == [1, 2]   # the vote right, the gate not
     assert (groups["head"] | groups["vote"] | groups["gate"]).tolist() == groups["point stage"].tolist()
+
+
+def test_the_networks_own_metrics_come_from_its_probability_table():
+    from bench.error_sources import network_alone
+
+    labels = _bools("1100")
+    prob = np.array([0.97, 0.3, 0.6, 0.1])      # the network: tp 1, fn 1, fp 1
+    row = empty_row()
+    add_scan(row, labels, labels, prob >= 0.5, labels, prob)
+    alone = network_alone(row["by_network_prob"], 0.5)
+    assert (alone["tp"], alone["fp"], alone["fn"], alone["points"]) == (1, 1, 1, 4)
+    assert network_alone(row["by_network_prob"], 0.25)["tp"] == 2
+
+
+def test_the_heads_score_table_counts_the_final_decisions_by_the_heads_score():
+    labels = _bools("10")
+    row = empty_row()
+    add_scan(row, labels, _bools("00"), labels, labels, np.array([0.9, 0.1]), labels, labels,
+             np.array([0.97, 0.02]))
+    table = row["by_head_score"]
+    assert table[19, 1, 0] == 1 and table[0, 0, 0] == 1 and table.sum() == 2
