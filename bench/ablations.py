@@ -52,12 +52,17 @@ VARIANTS = {
     "normal noise [0, 9] deg": (dict(normal_noise_deg=9.0), {}),
     "10 % outlier normals": (dict(normal_outliers=0.1), {}),
     "20 % outlier normals": (dict(normal_outliers=0.2), {}),
+    # What the cpu preset gives up for its speed (not in the paper's tables): its blocks start at
+    # half the map's resolution, and every 4 of the 32 layers share one token.
+    "blocks at the map's resolution (stem stride 1)": ({}, dict(stem_stride=1)),
+    "one token a layer (layer group 1)": ({}, dict(layer_group=1)),
 }
 
 
 def run_variant(name, pipeline_overrides, network_overrides, seed, train_paths: list[Path], test_paths: list[Path],
-                steps: int, layers: str, log) -> dict:
-    """Train one variant from scratch with `seed`; its test figures, with per-scan counts."""
+                steps: int, layers: str, log, fit_paths: list[Path] | None = None) -> dict:
+    """Train one variant from scratch with `seed`; its test figures, with per-scan counts, and
+    with `fit_paths` (scans it trained on) its nearest-sampled figures there: how well it fits."""
     pipeline = PipelineConfig(**{**BASE, "layer_scheme": layers, **pipeline_overrides})
     torch.manual_seed(seed)   # the initial weights
     network = VirtualPointNet(NetworkConfig.preset("cpu", **network_overrides))
@@ -88,6 +93,14 @@ def run_variant(name, pipeline_overrides, network_overrides, seed, train_paths: 
                         "best": max(curve, key=lambda point: point["f1"]),
                         "per_scan": [[m["tp"], m["fp"], m["fn"]] for m in per_scan]}
     result["ceiling_nearest_sampled"] = point_metrics(np.concatenate(labels), np.concatenate(ceiling))
+    if fit_paths:
+        fit_labels, fit_scores = [], []
+        for path in fit_paths:
+            sample = prepare_sample(path, pipeline, levels)
+            prob, cell_feats = predict_cells(bundle, sample.prepared)
+            fit_labels.append(sample.labels)
+            fit_scores.append(score_points(bundle, sample.prepared, prob, cell_feats, "nearest_sampled") >= 0.5)
+        result["fit_nearest_sampled"] = point_metrics(np.concatenate(fit_labels), np.concatenate(fit_scores))
     return result
 
 
@@ -103,8 +116,8 @@ def report(results: dict[str, list[dict]], args) -> None:
           f"from scratch on {args.train}, seeds {args.seeds}, tested on {args.test}. F1 pooled over points "
           f"(and over seeds); per-seed F1 in brackets; threshold 0.5 unless 'best'.\n")
     print("| variant | F1 nearest sampled [per seed] | P / R | best-threshold F1 | F1 Eq. 5 | "
-          f"gap to ray-path (95 % bootstrap over scans) | ceiling F1 | train s |")
-    print("|---|---|---|---|---|---|---|---|")
+          f"gap to ray-path (95 % bootstrap over scans) | ceiling F1 | train s | F1 on --fit scans |")
+    print("|---|---|---|---|---|---|---|---|---|")
     reference = results.get(REFERENCE)
     for name, runs in results.items():
         near, counts = pooled_over_seeds(runs, "nearest_sampled")
@@ -118,7 +131,13 @@ def report(results: dict[str, list[dict]], args) -> None:
             gap = f"{difference:+.3f} [{low:+.3f}, {high:+.3f}]"
         print(f"| {name} | {near['f1']:.3f} [{seeds}] | {near['precision']:.3f} / {near['recall']:.3f} | "
               f"{best:.3f} | {eq5['f1']:.3f} | {gap} | {runs[0]['ceiling_nearest_sampled']['f1']:.3f} | "
-              f"{np.mean([run['seconds'] for run in runs]):.0f} |", flush=True)
+              f"{np.mean([run['seconds'] for run in runs]):.0f} | {fit_f1(runs)} |", flush=True)
+
+
+def fit_f1(runs: list[dict]) -> str:
+    """The runs' nearest-sampled F1 on the scans they trained on (--fit), per seed; - if not measured."""
+    fits = [run["fit_nearest_sampled"]["f1"] for run in runs if "fit_nearest_sampled" in run]
+    return ", ".join(f"{f:.3f}" for f in fits) or "-"
 
 
 def main() -> None:
@@ -132,6 +151,8 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="write every run's figures here, after each run; a run "
                                                   "already in it (same settings) is not run again")
     parser.add_argument("--report", type=Path, help="only print the table of a JSON written before")
+    parser.add_argument("--fit", type=Path, help="scans among --train to score each variant on too: how "
+                                                 "well it fits what it trained on")
     args = parser.parse_args()
     set_cpu_threads()
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -164,7 +185,7 @@ def main() -> None:
             log(f"== {name}, seed {seed}")
             results.setdefault(name, []).append(run_variant(
                 name, *VARIANTS[name], seed, labelled_files([args.train]), labelled_files([args.test]),
-                args.steps, args.layers, log))
+                args.steps, args.layers, log, labelled_files([args.fit]) if args.fit else None))
             if args.json:   # after every run: a session cut short keeps what has finished
                 done_seeds = sorted({run["seed"] for runs in results.values() for run in runs})
                 args.json.write_text(json.dumps({**settings, "seeds": ",".join(map(str, done_seeds)),
