@@ -79,11 +79,10 @@ def run_variant(name, pipeline_overrides, network_overrides, seed, train_paths: 
     labels, scores = [], {rule: [] for rule in RULES}
     ceiling = []
     for path in test_paths:
-        sample = prepare_sample(path, pipeline, levels)
-        prob, cell_feats = predict_cells(bundle, sample.prepared)
+        sample, by_rule = judged_scan(bundle, pipeline, levels, path, RULES)
         labels.append(sample.labels)
         for rule in RULES:
-            scores[rule].append(score_points(bundle, sample.prepared, prob, cell_feats, rule))
+            scores[rule].append(by_rule[rule])
         ceiling.append(unproject_nearest_sampled(sample.prepared.layer_map, sample.cells) >= 0.5)
     for rule in RULES:
         per_scan = [point_metrics(l, s >= 0.5) for l, s in zip(labels, scores[rule])]
@@ -94,14 +93,17 @@ def run_variant(name, pipeline_overrides, network_overrides, seed, train_paths: 
                         "per_scan": [[m["tp"], m["fp"], m["fn"]] for m in per_scan]}
     result["ceiling_nearest_sampled"] = point_metrics(np.concatenate(labels), np.concatenate(ceiling))
     if fit_paths:
-        fit_labels, fit_scores = [], []
-        for path in fit_paths:
-            sample = prepare_sample(path, pipeline, levels)
-            prob, cell_feats = predict_cells(bundle, sample.prepared)
-            fit_labels.append(sample.labels)
-            fit_scores.append(score_points(bundle, sample.prepared, prob, cell_feats, "nearest_sampled") >= 0.5)
-        result["fit_nearest_sampled"] = point_metrics(np.concatenate(fit_labels), np.concatenate(fit_scores))
+        fit = [judged_scan(bundle, pipeline, levels, path, ("nearest_sampled",)) for path in fit_paths]
+        result["fit_nearest_sampled"] = point_metrics(np.concatenate([sample.labels for sample, _ in fit]),
+                                                      np.concatenate([s["nearest_sampled"] >= 0.5 for _, s in fit]))
     return result
+
+
+def judged_scan(bundle: ModelBundle, pipeline: PipelineConfig, levels: list[int], path: Path, rules) -> tuple:
+    """(the prepared sample of `path`, {rule: its points' scores}) for the trained `bundle`."""
+    sample = prepare_sample(path, pipeline, levels)
+    prob, cell_feats = predict_cells(bundle, sample.prepared)
+    return sample, {rule: score_points(bundle, sample.prepared, prob, cell_feats, rule) for rule in rules}
 
 
 def pooled_over_seeds(runs: list[dict], rule: str) -> tuple[dict, np.ndarray]:

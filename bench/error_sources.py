@@ -134,14 +134,17 @@ def network_alone(by_prob: np.ndarray, cell_threshold: float) -> dict:
     return metrics_from_counts(tp, fp, int(by_prob[:first, 1].sum()), int(by_prob.sum()))
 
 
+def merge_rows(row: dict, other: dict) -> None:
+    """Adds `other`'s counts (numbers and tables alike) to `row`."""
+    for key, value in other.items():
+        row[key] += value
+
+
 def summary(row: dict, cell_threshold: float = 0.5) -> dict:
     """The row's metrics, the network's alone, and for each group the metrics were its errors
     set right."""
-    out = dict(row)
-    by_prob = out.pop("by_network_prob")
-    out["by_network_prob"] = by_prob.tolist()
-    out["by_head_score"] = out["by_head_score"].tolist()
-    out["network alone"] = network_alone(by_prob, cell_threshold)
+    out = {**row, "by_network_prob": row["by_network_prob"].tolist(), "by_head_score": row["by_head_score"].tolist()}
+    out["network alone"] = network_alone(row["by_network_prob"], cell_threshold)
     out["metrics"] = metrics_from_counts(row["tp"], row["fp"], row["fn"], row["points"])
     for group in GROUPS + POINT_STEPS:
         fp, fn = row[f"{group} fp"], row[f"{group} fn"]
@@ -159,12 +162,12 @@ def tally(paths: list[Path], bundle, cell_threshold: float) -> dict:
         labels, scores, _ = station_scores(scan, METHODS, bundle, sidecar_origin(path),
                                            file_intensity(scan, bundle), gate_threshold=threshold)
         labels = labels.astype(bool)
-        kind = path.stem.rsplit("_", 1)[0]
-        for name in (kind, "pooled"):
-            add_scan(rows.setdefault(name, empty_row()), labels, scores["model"] >= threshold,
-                     scores["nearest_sampled"] >= cell_threshold, scores["ceiling_nearest_sampled"] >= 0.5,
-                     scores["nearest_sampled"], scores["refined"] >= threshold, scores["voted"] >= threshold,
-                     scores["refined"])
+        scan_row = empty_row()   # counted once, then added to its kind and to the pool
+        add_scan(scan_row, labels, scores["model"] >= threshold, scores["nearest_sampled"] >= cell_threshold,
+                 scores["ceiling_nearest_sampled"] >= 0.5, scores["nearest_sampled"], scores["refined"] >= threshold,
+                 scores["voted"] >= threshold, scores["refined"])
+        for name in (path.stem.rsplit("_", 1)[0], "pooled"):
+            merge_rows(rows.setdefault(name, empty_row()), scan_row)
     return {name: summary(row, cell_threshold) for name, row in rows.items()}
 
 
